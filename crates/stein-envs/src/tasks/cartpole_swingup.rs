@@ -1,0 +1,295 @@
+//! rllab's cartpole swing-up (the SVPG paper's hard task) and rllab's cartpole
+//! balancing (its easy task), on one reduced-coordinate model.
+//!
+//! # Model
+//!
+//! rllab simulates a Box2D cart on a track with a pole pinned on top. With the
+//! cart position `x`, the pole angle `th` (counter-clockwise positive, 0 upright,
+//! not wrapped) and the horizontal force `F` on the cart, the Lagrangian of
+//! cart (mass `M`) and pole (mass `m`, centre of mass `l` from the pivot,
+//! inertia `I` about its centre) gives
+//!
+//! ```text
+//! (M + m) xdd - m l cos th thdd = F - m l sin th thd^2
+//! -m l cos th xdd + (m l^2 + I) thdd = m g l sin th
+//! ```
+//!
+//! (pole centre at `(x - l sin th, l cos th)` above the pivot;
+//! `T = 1/2 M xd^2 + 1/2 m [(xd - l cos th thd)^2 + (l sin th thd)^2] + 1/2 I thd^2`,
+//! `V = m g l cos th`). The 2x2 system is solved in closed form
+//! ([`accelerations`]) and integrated like Box2D: semi-implicit Euler, velocity
+//! first, then position with the new velocity ([`integrate`]), one physics step
+//! of 0.05 s per action. REFERENCES section 7 reports that this reduced model
+//! matches rllab's Box2D world closely (Box2D's joint is solved iteratively, so
+//! the match is not bit for bit).
+//!
+//! # Constants and their sources (REFERENCES section 7, rllab `cartpole.xml.mako`)
+//!
+//! | constant | value | source |
+//! |---|---|---|
+//! | cart mass `M` | 1.0 | Box2D box 1.1547 x 0.8660 at density 1 |
+//! | pole mass `m` | 0.1 | Box2D box 0.1 x 1.0 at density 1 |
+//! | pivot to pole centre `l` | 0.5 | pole pinned at the cart's top, 1.0 long |
+//! | pole inertia `I` | 0.1 (0.1^2 + 1^2) / 12 = 0.0084167 | Box2D's inertia of that box about its centre (REFERENCES: 0.008417) |
+//! | gravity `g` | 10 | rllab's Box2D world |
+//! | `dt` | 0.05, one step per action | rllab's world timestep, frame_skip 1 |
+//! | force bound | +-10 N | rllab's `ctrllimit` |
+//! | swing-up done | `|x| > 3` | rllab `max_cart_pos = 3` |
+//! | balancing done | `|x| > 2.4` or `|th| > 0.2` | rllab `CartpoleEnv.is_current_done` |
+//! | horizon | 500 | rllab's `max_path_length` in the SVPG experiments |
+//!
+//! # Actions
+//!
+//! The action space is `[-1, 1]` (rllab's `normalize` wrapper, which the
+//! papers use); the force is `F = 10 * clip(a, -1, 1)` N. Out-of-range actions
+//! are clipped, non-finite ones are an error.
+//!
+//! # Tasks
+//!
+//! * [`CartpoleTask::Swingup`]: reset `x ~ U(-1, 1)`, `xd ~ U(-2, 2)`,
+//!   `th ~ U(pi - 1, pi + 1)` (hanging), `thd ~ U(-3, 3)`; reward after the
+//!   step `-100` if done, else `cos th`; done when `|x| > 3`.
+//!   **Reset simplification:** rllab's reset moves the cart body but not the
+//!   pole body, and Box2D snaps the two together during the first step; here the
+//!   reduced state is sampled directly from the distribution above.
+//! * [`CartpoleTask::Balance`]: reset `U(+-0.05 * (2.4, 4, 0.2, 4))` on
+//!   `(x, xd, th, thd)`; reward `10 - (1 - cos th) - 1e-5 F^2` while alive and 0
+//!   on the step that ends the episode (rllab multiplies every term by
+//!   `notdone`); done when `|x| > 2.4` or `|th| > 0.2`.
+//!
+//! Observation (both): `[x, xd, th, thd]`; state: the same four numbers in f64.
+
+use crate::env::{Action, Env, StepInfo};
+use crate::error::Result;
+use crate::space::Space;
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use std::f64::consts::PI;
+
+/// Cart mass `M` (kg).
+pub const CART_MASS: f64 = 1.0;
+/// Pole mass `m` (kg).
+pub const POLE_MASS: f64 = 0.1;
+/// Distance from the pivot to the pole's centre of mass `l` (m).
+pub const POLE_COM: f64 = 0.5;
+/// Pole inertia about its centre: a 0.1 x 1.0 box of mass 0.1.
+pub const POLE_INERTIA: f64 = POLE_MASS * (0.1 * 0.1 + 1.0 * 1.0) / 12.0;
+/// Gravity (m/s^2).
+pub const GRAVITY: f64 = 10.0;
+/// Time per action (one semi-implicit Euler step).
+pub const DT: f64 = 0.05;
+/// Largest force magnitude (N); actions in `[-1, 1]` are scaled by it.
+pub const FORCE_MAX: f64 = 10.0;
+/// Swing-up: done when `|x|` exceeds this.
+pub const SWINGUP_X_LIMIT: f64 = 3.0;
+/// Balancing: done when `|x|` exceeds this.
+pub const BALANCE_X_LIMIT: f64 = 2.4;
+/// Balancing: done when `|th|` exceeds this (rad).
+pub const BALANCE_THETA_LIMIT: f64 = 0.2;
+/// Reward on the step the swing-up ends (cart off the track).
+pub const SWINGUP_DONE_REWARD: f64 = -100.0;
+/// Episode length used by rllab (max_path_length) for both tasks.
+pub const CARTPOLE_HORIZON: usize = 500;
+
+/// Which of rllab's two cartpole tasks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CartpoleTask {
+    /// `CartpoleSwingupEnv`: from hanging, reward `cos th`, `-100` off the track.
+    Swingup,
+    /// `CartpoleEnv`: from near upright, reward `10 - (1 - cos th) - 1e-5 F^2`.
+    Balance,
+}
+
+/// Accelerations `(xdd, thdd)` of the reduced cart-pole model at state
+/// `[x, xd, th, thd]` under force `force` (the module's equations, solved by
+/// Cramer's rule; the determinant is at least `M (m l^2 + I) > 0`).
+pub fn accelerations(s: &[f64; 4], force: f64) -> (f64, f64) {
+    let (_, _, th, thd) = (s[0], s[1], s[2], s[3]);
+    let (sin, cos) = th.sin_cos();
+    let ml = POLE_MASS * POLE_COM;
+    let a11 = CART_MASS + POLE_MASS;
+    let a12 = -ml * cos;
+    let a22 = POLE_MASS * POLE_COM * POLE_COM + POLE_INERTIA;
+    let b1 = force - ml * sin * thd * thd;
+    let b2 = ml * GRAVITY * sin;
+    let det = a11 * a22 - a12 * a12;
+    let xdd = (b1 * a22 - a12 * b2) / det;
+    let thdd = (a11 * b2 - a12 * b1) / det;
+    (xdd, thdd)
+}
+
+/// One semi-implicit Euler step of length `dt` (velocities first, then
+/// positions with the new velocities), as Box2D integrates.
+pub fn integrate(s: &[f64; 4], force: f64, dt: f64) -> [f64; 4] {
+    let (xdd, thdd) = accelerations(s, force);
+    let xd = s[1] + dt * xdd;
+    let thd = s[3] + dt * thdd;
+    [s[0] + dt * xd, xd, s[2] + dt * thd, thd]
+}
+
+/// Total mechanical energy (kinetic + potential, zero potential at the pivot
+/// height), conserved by the continuous dynamics with no force.
+pub fn energy(s: &[f64; 4]) -> f64 {
+    let (xd, th, thd) = (s[1], s[2], s[3]);
+    let cos = th.cos();
+    let kinetic = 0.5 * (CART_MASS + POLE_MASS) * xd * xd - POLE_MASS * POLE_COM * cos * xd * thd
+        + 0.5 * (POLE_MASS * POLE_COM * POLE_COM + POLE_INERTIA) * thd * thd;
+    kinetic + POLE_MASS * GRAVITY * POLE_COM * cos
+}
+
+/// Horizontal momentum `(M + m) xd - m l cos th thd`, conserved with no force.
+pub fn momentum(s: &[f64; 4]) -> f64 {
+    (CART_MASS + POLE_MASS) * s[1] - POLE_MASS * POLE_COM * s[2].cos() * s[3]
+}
+
+/// Whether `s` is terminal for `task`.
+pub fn is_done(task: CartpoleTask, s: &[f64; 4]) -> bool {
+    match task {
+        CartpoleTask::Swingup => s[0].abs() > SWINGUP_X_LIMIT,
+        CartpoleTask::Balance => s[0].abs() > BALANCE_X_LIMIT || s[2].abs() > BALANCE_THETA_LIMIT,
+    }
+}
+
+/// The reward of a transition that arrived at `s` with force `force` (N).
+pub fn reward(task: CartpoleTask, s: &[f64; 4], force: f64) -> f64 {
+    let done = is_done(task, s);
+    match task {
+        CartpoleTask::Swingup => {
+            if done {
+                SWINGUP_DONE_REWARD
+            } else {
+                s[2].cos()
+            }
+        }
+        CartpoleTask::Balance => {
+            if done {
+                0.0
+            } else {
+                10.0 - (1.0 - s[2].cos()) - 1e-5 * force * force
+            }
+        }
+    }
+}
+
+/// rllab's cartpole, swing-up or balancing (see the module docs).
+#[derive(Debug, Clone)]
+pub struct Cartpole {
+    task: CartpoleTask,
+    state: [f64; 4],
+    rng: ChaCha8Rng,
+    ready: bool,
+    started: bool,
+    obs_space: Space,
+    act_space: Space,
+}
+
+impl Cartpole {
+    /// A cartpole for `task`.
+    pub fn new(task: CartpoleTask) -> Self {
+        Cartpole {
+            task,
+            state: [0.0; 4],
+            rng: super::rng_from_seed(0),
+            ready: false,
+            started: false,
+            obs_space: Space::uniform_box(4, f32::NEG_INFINITY, f32::INFINITY),
+            act_space: Space::uniform_box(1, -1.0, 1.0),
+        }
+    }
+
+    /// rllab's `CartpoleSwingupEnv`.
+    pub fn swingup() -> Self {
+        Self::new(CartpoleTask::Swingup)
+    }
+
+    /// rllab's `CartpoleEnv` (balancing).
+    pub fn balance() -> Self {
+        Self::new(CartpoleTask::Balance)
+    }
+
+    /// Which task this is.
+    pub fn task(&self) -> CartpoleTask {
+        self.task
+    }
+
+    fn write_obs(&self, obs: &mut [f32]) {
+        for (o, s) in obs.iter_mut().zip(self.state) {
+            *o = s as f32;
+        }
+    }
+}
+
+impl Env for Cartpole {
+    fn name(&self) -> &'static str {
+        match self.task {
+            CartpoleTask::Swingup => "RllabCartpoleSwingup-v0",
+            CartpoleTask::Balance => "RllabCartpole-v0",
+        }
+    }
+
+    fn observation_space(&self) -> &Space {
+        &self.obs_space
+    }
+
+    fn action_space(&self) -> &Space {
+        &self.act_space
+    }
+
+    fn reset_into(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<()> {
+        super::check_obs(self.name(), obs, 4)?;
+        if let Some(seed) = seed {
+            self.rng = super::rng_from_seed(seed);
+        }
+        let rng = &mut self.rng;
+        self.state = match self.task {
+            CartpoleTask::Swingup => [
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-2.0..2.0),
+                rng.random_range(PI - 1.0..PI + 1.0),
+                rng.random_range(-3.0..3.0),
+            ],
+            CartpoleTask::Balance => {
+                let bounds = [BALANCE_X_LIMIT, 4.0, BALANCE_THETA_LIMIT, 4.0];
+                bounds.map(|b| rng.random_range(-0.05 * b..0.05 * b))
+            }
+        };
+        self.ready = true;
+        self.started = true;
+        self.write_obs(obs);
+        Ok(())
+    }
+
+    fn step_into(&mut self, action: Action<'_>, obs: &mut [f32]) -> Result<StepInfo> {
+        let name = self.name();
+        super::check_obs(name, obs, 4)?;
+        let a = super::continuous_action(name, action, 1)?;
+        if !self.ready {
+            return Err(super::needs_reset(name, self.started));
+        }
+        let force = FORCE_MAX * super::clip_unit(a[0]);
+        self.state = integrate(&self.state, force, DT);
+        let terminated = is_done(self.task, &self.state);
+        let reward = reward(self.task, &self.state, force);
+        self.ready = !terminated;
+        self.write_obs(obs);
+        Ok(StepInfo { reward, terminated, truncated: false })
+    }
+
+    fn state(&self) -> Vec<f64> {
+        self.state.to_vec()
+    }
+
+    fn set_state(&mut self, state: &[f64]) -> Result<()> {
+        super::check_state(self.name(), state, 4)?;
+        self.state.copy_from_slice(state);
+        self.ready = true;
+        self.started = true;
+        Ok(())
+    }
+
+    fn observe_into(&self, obs: &mut [f32]) -> Result<()> {
+        super::check_obs(self.name(), obs, 4)?;
+        self.write_obs(obs);
+        Ok(())
+    }
+}
