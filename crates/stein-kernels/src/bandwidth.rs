@@ -1,0 +1,289 @@
+//! Bandwidth strategies: a fixed `h`, or the median heuristic and its variants.
+//!
+//! With `med` the median of the squared pairwise distances, the median heuristic sets
+//! `h = max(scale * med / log_term, floor)`. The SVGD authors' choice (the default) is
+//! the full `n x n` matrix (its zero diagonal included), `log_term = log(n + 1)`,
+//! scale 1 (Liu & Wang 2016, REFERENCES section 1). The SVPG authors' code uses scale
+//! 0.5; soft Q-learning uses `log n` of the fixed particles and floor `1e-3`.
+
+use crate::error::{KernelError, Result};
+use crate::real::Real;
+
+/// Which squared distances enter the median.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum MedianPairs {
+    /// All `n^2` entries of the distance matrix, its zero diagonal included
+    /// (numpy's `median` of the full matrix, as in the SVGD authors' code).
+    #[default]
+    Full,
+    /// Only the `n (n - 1)` off-diagonal entries.
+    OffDiagonal,
+}
+
+/// The logarithm that divides the median.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LogTerm {
+    /// `log(n + 1)` (SVGD authors).
+    #[default]
+    NPlusOne,
+    /// `log n` (soft Q-learning; `n` is the number of fixed particles).
+    N,
+    /// No division: `h = scale * med`.
+    One,
+}
+
+/// The median heuristic's parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MedianHeuristic {
+    pub pairs: MedianPairs,
+    pub log_term: LogTerm,
+    /// Multiplies `med / log_term`.
+    pub scale: f64,
+    /// Lower bound on `h` (0: none; a bandwidth of 0 is an error).
+    pub floor: f64,
+}
+
+impl Default for MedianHeuristic {
+    fn default() -> Self {
+        MedianHeuristic {
+            pairs: MedianPairs::Full,
+            log_term: LogTerm::NPlusOne,
+            scale: 1.0,
+            floor: 0.0,
+        }
+    }
+}
+
+/// How a kernel chooses its bandwidth `h` (the kernels use `r^2 / h`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Bandwidth {
+    /// A fixed positive `h`.
+    Fixed(f64),
+    /// Recomputed from the particles at every evaluation.
+    Median(MedianHeuristic),
+}
+
+impl Default for Bandwidth {
+    fn default() -> Self {
+        Bandwidth::Median(MedianHeuristic::default())
+    }
+}
+
+impl Bandwidth {
+    /// A fixed bandwidth, checked to be positive and finite.
+    pub fn fixed(h: f64) -> Result<Self> {
+        check_h(h, "fixed bandwidth")?;
+        Ok(Bandwidth::Fixed(h))
+    }
+
+    /// The SVGD authors' median heuristic `med / log(n + 1)`.
+    pub fn median() -> Self {
+        Bandwidth::default()
+    }
+
+    /// Checks the strategy's parameters.
+    pub fn validate(&self) -> Result<()> {
+        match *self {
+            Bandwidth::Fixed(h) => check_h(h, "fixed bandwidth"),
+            Bandwidth::Median(m) => {
+                if !(m.scale.is_finite() && m.scale > 0.0) {
+                    return Err(KernelError::InvalidParam {
+                        name: "scale",
+                        reason: format!("must be positive and finite, got {}", m.scale),
+                    });
+                }
+                if !(m.floor.is_finite() && m.floor >= 0.0) {
+                    return Err(KernelError::InvalidParam {
+                        name: "floor",
+                        reason: format!("must be non-negative and finite, got {}", m.floor),
+                    });
+                }
+                Ok(())
+            }
+        }
+    }
+
+    /// The bandwidth for `n` particles among themselves, given the squared
+    /// distances of the strict upper triangle (`n (n - 1) / 2` values, row-major).
+    /// The buffer is reordered.
+    pub fn from_self_distances<T: Real>(&self, n: usize, upper: &mut [T]) -> Result<f64> {
+        self.validate()?;
+        let m = match *self {
+            Bandwidth::Fixed(h) => return Ok(h),
+            Bandwidth::Median(m) => m,
+        };
+        if n < 2 {
+            return Err(KernelError::TooFewParticles { n, needed: 2 });
+        }
+        debug_assert_eq!(upper.len(), n * (n - 1) / 2);
+        // Sorted, the full matrix is n zeros then every off-diagonal value twice;
+        // the off-diagonal entries alone are every value twice. Map each wanted rank
+        // of that multiset to a rank among the upper-triangle values.
+        let (count, zeros) = match m.pairs {
+            MedianPairs::Full => (n * n, n),
+            MedianPairs::OffDiagonal => (n * (n - 1), 0),
+        };
+        let rank_value = |r: usize, upper: &mut [T]| -> f64 {
+            if r < zeros {
+                0.0
+            } else {
+                select(upper, (r - zeros) / 2)
+            }
+        };
+        let med = median_by_rank(count, |r| rank_value(r, upper));
+        finish(m, med, n)
+    }
+
+    /// The bandwidth for the cross form, from the `n * m` squared distances between
+    /// the updated and the `m` fixed particles (reordered).
+    pub fn from_cross_distances<T: Real>(&self, n_fixed: usize, all: &mut [T]) -> Result<f64> {
+        self.validate()?;
+        let m = match *self {
+            Bandwidth::Fixed(h) => return Ok(h),
+            Bandwidth::Median(m) => m,
+        };
+        if n_fixed < 1 || all.len() < 2 {
+            return Err(KernelError::TooFewParticles {
+                n: all.len(),
+                needed: 2,
+            });
+        }
+        let count = all.len();
+        let med = median_by_rank(count, |r| select(all, r));
+        finish(m, med, n_fixed)
+    }
+}
+
+fn check_h(h: f64, detail: &str) -> Result<()> {
+    if h.is_finite() && h > 0.0 {
+        Ok(())
+    } else {
+        Err(KernelError::NonPositiveBandwidth {
+            h,
+            detail: detail.to_string(),
+        })
+    }
+}
+
+fn finish(m: MedianHeuristic, med: f64, n: usize) -> Result<f64> {
+    let log_term = match m.log_term {
+        LogTerm::NPlusOne => ((n + 1) as f64).ln(),
+        LogTerm::N => (n as f64).ln(),
+        LogTerm::One => 1.0,
+    };
+    if log_term <= 0.0 {
+        return Err(KernelError::TooFewParticles { n, needed: 2 });
+    }
+    let h = (m.scale * med / log_term).max(m.floor);
+    check_h(
+        h,
+        &format!("median heuristic: median squared distance {med}, all particles coincide?"),
+    )?;
+    Ok(h)
+}
+
+/// numpy's median of a multiset of `count` values given a rank oracle: the middle
+/// value, or the mean of the two middle values when `count` is even.
+fn median_by_rank(count: usize, mut value_at: impl FnMut(usize) -> f64) -> f64 {
+    if count % 2 == 1 {
+        value_at(count / 2)
+    } else {
+        0.5 * (value_at(count / 2 - 1) + value_at(count / 2))
+    }
+}
+
+/// The `k`-th smallest value (0-based) by selection (expected linear time;
+/// no full sort). Inputs are finite, so the comparison is total.
+fn select<T: Real>(values: &mut [T], k: usize) -> f64 {
+    let (_, kth, _) = values.select_nth_unstable_by(k, |a, b| {
+        a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal)
+    });
+    kth.to_f64()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn numpy_median(mut v: Vec<f64>) -> f64 {
+        v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        let c = v.len();
+        if c % 2 == 1 {
+            v[c / 2]
+        } else {
+            0.5 * (v[c / 2 - 1] + v[c / 2])
+        }
+    }
+
+    /// Full matrix, upper triangle and off-diagonal values of random points.
+    fn distances(n: usize, seed: u64) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let mut s = seed;
+        let mut next = || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let x: Vec<f64> = (0..n).map(|_| next() * 3.0).collect();
+        let (mut full, mut upper, mut off) = (vec![], vec![], vec![]);
+        for i in 0..n {
+            for j in 0..n {
+                let d = (x[i] - x[j]).powi(2);
+                full.push(d);
+                if i != j {
+                    off.push(d);
+                }
+                if j > i {
+                    upper.push(d);
+                }
+            }
+        }
+        (full, upper, off)
+    }
+
+    #[test]
+    fn median_variants_match_sorting_the_matrix() {
+        for n in [2, 3, 4, 7, 10, 33] {
+            let (full, upper, off) = distances(n, n as u64);
+            let med_full = numpy_median(full);
+            let med_off = numpy_median(off);
+            let ln1 = ((n + 1) as f64).ln();
+            let h = Bandwidth::median()
+                .from_self_distances(n, &mut upper.clone())
+                .unwrap();
+            assert!((h - med_full / ln1).abs() <= 1e-12 * (1.0 + h), "n={n}");
+            let bw = Bandwidth::Median(MedianHeuristic {
+                pairs: MedianPairs::OffDiagonal,
+                log_term: LogTerm::N,
+                scale: 0.5,
+                floor: 0.0,
+            });
+            let h = bw.from_self_distances(n, &mut upper.clone()).unwrap();
+            let want = 0.5 * med_off / (n as f64).ln();
+            assert!((h - want).abs() <= 1e-12 * (1.0 + h), "n={n}");
+        }
+    }
+
+    #[test]
+    fn bad_bandwidths_are_errors() {
+        assert!(matches!(
+            Bandwidth::fixed(0.0),
+            Err(KernelError::NonPositiveBandwidth { .. })
+        ));
+        assert!(Bandwidth::fixed(f64::NAN).is_err());
+        let mut one: Vec<f64> = vec![];
+        assert!(matches!(
+            Bandwidth::median().from_self_distances(1, &mut one),
+            Err(KernelError::TooFewParticles { n: 1, .. })
+        ));
+        // Coincident particles give a zero median: an error unless floored.
+        let mut zeros = vec![0.0f64; 3];
+        assert!(matches!(
+            Bandwidth::median().from_self_distances(3, &mut zeros),
+            Err(KernelError::NonPositiveBandwidth { .. })
+        ));
+        let floored = Bandwidth::Median(MedianHeuristic {
+            floor: 1e-3,
+            ..Default::default()
+        });
+        assert_eq!(floored.from_self_distances(3, &mut zeros).unwrap(), 1e-3);
+    }
+}

@@ -1,0 +1,445 @@
+//! The `Kernel` contract and its closed-form radial kernels (RBF, IMQ).
+//!
+//! Both kernels are radial: `k(x, y) = f(u)` with `u = ||x - y||^2 / h`, so one
+//! implementation serves both and a kernel is just its profile `f`:
+//! - RBF: `f(u) = exp(-u)`;
+//! - IMQ: `f(u) = (c^2 + u)^beta`, `beta` in (-1, 0).
+//!
+//! With `z = x - y` and `r^2 = ||z||^2`, the pieces SVGD and KSD need are
+//! - `grad_x k(x, y) = (2 / h) f'(u) z`, so the repulsive term is
+//!   `sum_j grad_{x_j} k(x_j, y_i) = (2 / h) (y_i sum_j w_ij - sum_j w_ij x_j)`
+//!   with `w = -f'(u)`: two matrix products, no `n x n x d` tensor;
+//! - the Stein kernel (KSD term) for scores `s = grad log p`
+//!   `u_p(x, y) = f s_x.s_y - (2 / h) f' [(s_x - s_y).z + d] - (4 r^2 / h^2) f''`,
+//!   which is REFERENCES section 2's RBF formula with `h = 2 l^2` and its IMQ
+//!   formula with `h = 1`.
+
+use crate::bandwidth::Bandwidth;
+use crate::error::{KernelError, Result};
+use crate::real::{check_dtype, to_tensor, Points, Real};
+use candle_core::{DType, Device, Tensor};
+use rayon::prelude::*;
+
+/// A kernel's matrices on one set of particles (or a cross pair of sets).
+#[derive(Debug, Clone)]
+pub struct KernelMatrices {
+    /// `[.., n, m]`: `gram[i][j] = k(x_j, y_i)` (symmetric for the self form).
+    pub gram: Tensor,
+    /// `[.., n, d]`: `sum_j grad_{x_j} k(x_j, y_i)`, the SVGD repulsive term
+    /// (not divided by the number of particles).
+    pub repulsion: Tensor,
+    /// The bandwidth `h` used, one per batch element.
+    pub bandwidth: Vec<f64>,
+}
+
+/// A kernel between particles, evaluated on candle tensors of shape `[n, d]` or
+/// `[b, n, d]` (f32 or f64). Results are detached tensors of the input dtype.
+pub trait Kernel: Send + Sync {
+    /// A short name for reports.
+    fn name(&self) -> &'static str;
+
+    /// Gram matrix and repulsive term of particles `x` among themselves.
+    fn evaluate(&self, x: &Tensor) -> Result<KernelMatrices>;
+
+    /// The cross form between `fixed` particles `x` (`[.., m, d]`) and `updated`
+    /// ones `y` (`[.., n, d]`): `gram[i][j] = k(x_j, y_i)` and the gradient in the
+    /// fixed argument `sum_j grad_{x_j} k(x_j, y_i)` (soft Q-learning's split).
+    fn cross(&self, fixed: &Tensor, updated: &Tensor) -> Result<KernelMatrices>;
+
+    /// The Gram matrix alone.
+    fn gram(&self, x: &Tensor) -> Result<Tensor> {
+        Ok(self.evaluate(x)?.gram)
+    }
+}
+
+/// A closed-form kernel that also gives the Stein kernel `u_p` of KSD.
+pub trait SteinKernel: Kernel {
+    /// `[.., n, n]` f64 matrix of `u_p(x_i, x_j)` for particles `x` and their
+    /// scores `grad log p(x)` of the same shape, with the bandwidth used.
+    fn stein_matrix(&self, x: &Tensor, scores: &Tensor) -> Result<(Tensor, Vec<f64>)>;
+
+    /// `k(x, y)` at one pair of points for a given bandwidth (for tests and plots).
+    fn value(&self, x: &[f64], y: &[f64], h: f64) -> f64;
+}
+
+/// The profile `f` of a radial kernel `k(x, y) = f(||x - y||^2 / h)`.
+pub trait RadialProfile: Send + Sync {
+    /// Name for reports.
+    const NAME: &'static str;
+    /// Whether `-f'(u) == f(u)` (RBF), so the slope matrix need not be stored.
+    const SLOPE_IS_VALUE: bool;
+    /// The bandwidth strategy.
+    fn bandwidth(&self) -> &Bandwidth;
+    /// `(f(u), -f'(u))` in the compute type.
+    fn value_and_slope<T: Real>(&self, u: T) -> (T, T);
+    /// `(f(u), f'(u), f''(u))` in f64, for the Stein kernel.
+    fn derivatives(&self, u: f64) -> (f64, f64, f64);
+}
+
+/// The Gaussian (RBF) kernel `k(x, y) = exp(-||x - y||^2 / h)`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Rbf {
+    pub bandwidth: Bandwidth,
+}
+
+impl Rbf {
+    /// An RBF kernel with a checked bandwidth strategy.
+    pub fn new(bandwidth: Bandwidth) -> Result<Self> {
+        bandwidth.validate()?;
+        Ok(Rbf { bandwidth })
+    }
+}
+
+impl RadialProfile for Rbf {
+    const NAME: &'static str = "rbf";
+    const SLOPE_IS_VALUE: bool = true;
+    fn bandwidth(&self) -> &Bandwidth {
+        &self.bandwidth
+    }
+    #[inline]
+    fn value_and_slope<T: Real>(&self, u: T) -> (T, T) {
+        let e = (T::zero() - u).exp();
+        (e, e)
+    }
+    fn derivatives(&self, u: f64) -> (f64, f64, f64) {
+        let e = (-u).exp();
+        (e, -e, e)
+    }
+}
+
+/// The inverse multiquadric kernel `k(x, y) = (c^2 + ||x - y||^2 / h)^beta`
+/// (Gorham & Mackey 2017; defaults `c = 1`, `beta = -1/2`, `h = 1`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Imq {
+    c: f64,
+    beta: f64,
+    bandwidth: Bandwidth,
+}
+
+impl Default for Imq {
+    fn default() -> Self {
+        Imq {
+            c: 1.0,
+            beta: -0.5,
+            bandwidth: Bandwidth::Fixed(1.0),
+        }
+    }
+}
+
+impl Imq {
+    /// An IMQ kernel; `c > 0` and `beta` in (-1, 0).
+    pub fn new(c: f64, beta: f64, bandwidth: Bandwidth) -> Result<Self> {
+        if !(c.is_finite() && c > 0.0) {
+            return Err(KernelError::InvalidParam {
+                name: "c",
+                reason: format!("must be positive and finite, got {c}"),
+            });
+        }
+        if !(beta > -1.0 && beta < 0.0) {
+            return Err(KernelError::InvalidParam {
+                name: "beta",
+                reason: format!("must lie in (-1, 0), got {beta}"),
+            });
+        }
+        bandwidth.validate()?;
+        Ok(Imq { c, beta, bandwidth })
+    }
+    pub fn c(&self) -> f64 {
+        self.c
+    }
+    pub fn beta(&self) -> f64 {
+        self.beta
+    }
+}
+
+impl RadialProfile for Imq {
+    const NAME: &'static str = "imq";
+    const SLOPE_IS_VALUE: bool = false;
+    fn bandwidth(&self) -> &Bandwidth {
+        &self.bandwidth
+    }
+    #[inline]
+    fn value_and_slope<T: Real>(&self, u: T) -> (T, T) {
+        let base = T::from_f64(self.c * self.c) + u;
+        let beta = T::from_f64(self.beta);
+        let f = base.powf(beta);
+        (f, T::zero() - beta * f / base)
+    }
+    fn derivatives(&self, u: f64) -> (f64, f64, f64) {
+        let base = self.c * self.c + u;
+        let f = base.powf(self.beta);
+        let f1 = self.beta * f / base;
+        let f2 = (self.beta - 1.0) * f1 / base;
+        (f, f1, f2)
+    }
+}
+
+/// Pairs below this many `n * m * d` operations run on one thread: a rayon
+/// hand-off costs more than the work (REFERENCES section 8).
+const PARALLEL_WORK: usize = 1 << 16;
+
+/// Fills `rows` chunks of `out` (each `row_len` long) with `f(row, chunk)`, in
+/// parallel on the current rayon pool when the work is large enough.
+fn for_each_row<T: Send>(
+    out: &mut [T],
+    row_len: usize,
+    parallel: bool,
+    f: impl Fn(usize, &mut [T]) + Sync,
+) {
+    if parallel {
+        out.par_chunks_mut(row_len)
+            .enumerate()
+            .for_each(|(i, row)| f(i, row));
+    } else {
+        out.chunks_mut(row_len)
+            .enumerate()
+            .for_each(|(i, row)| f(i, row));
+    }
+}
+
+#[inline]
+fn sq_dist<T: Real>(a: &[T], b: &[T]) -> T {
+    let mut s = T::zero();
+    for (p, q) in a.iter().zip(b) {
+        let t = *p - *q;
+        s += t * t;
+    }
+    s
+}
+
+/// One batch element's Gram matrix, slope matrix (or none for RBF), row sums of
+/// the slopes, and bandwidth.
+struct Block<T> {
+    gram: Vec<T>,
+    slope: Option<Vec<T>>,
+    slope_rowsum: Vec<T>,
+    h: f64,
+}
+
+/// Evaluates a radial kernel between `y` (`n` rows, the rows of the output) and
+/// `x` (`m` rows). `self_form` says `x` and `y` are the same set, which selects
+/// the self-distance median.
+fn radial_block<T: Real, P: RadialProfile>(
+    p: &P,
+    x: &[T],
+    y: &[T],
+    d: usize,
+    self_form: bool,
+) -> Result<Block<T>> {
+    let (m, n) = (x.len() / d, y.len() / d);
+    let parallel = n * m * d >= PARALLEL_WORK;
+    let mut sq = vec![T::zero(); n * m];
+    for_each_row(&mut sq, m, parallel, |i, row| {
+        let yi = &y[i * d..(i + 1) * d];
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = sq_dist(yi, &x[j * d..(j + 1) * d]);
+        }
+    });
+    let h = match p.bandwidth() {
+        Bandwidth::Fixed(h) => p.bandwidth().validate().map(|_| *h)?,
+        bw if self_form => {
+            let mut upper = Vec::with_capacity(n * n.saturating_sub(1) / 2);
+            for i in 0..n {
+                upper.extend_from_slice(&sq[i * n + i + 1..(i + 1) * n]);
+            }
+            bw.from_self_distances(n, &mut upper)?
+        }
+        bw => bw.from_cross_distances(m, &mut sq.clone())?,
+    };
+    let inv_h = T::from_f64(1.0 / h);
+    let mut slope = if P::SLOPE_IS_VALUE {
+        None
+    } else {
+        Some(vec![T::zero(); n * m])
+    };
+    // `sq` becomes the Gram matrix in place.
+    match slope.as_mut() {
+        None => for_each_row(&mut sq, m, parallel, |_, row| {
+            for v in row.iter_mut() {
+                *v = p.value_and_slope(*v * inv_h).0;
+            }
+        }),
+        Some(slope) => {
+            let mut pairs: Vec<(&mut [T], &mut [T])> =
+                sq.chunks_mut(m).zip(slope.chunks_mut(m)).collect();
+            let fill = |(g, s): &mut (&mut [T], &mut [T])| {
+                for (gv, sv) in g.iter_mut().zip(s.iter_mut()) {
+                    let (f, w) = p.value_and_slope(*gv * inv_h);
+                    *gv = f;
+                    *sv = w;
+                }
+            };
+            if parallel {
+                pairs.par_iter_mut().for_each(fill);
+            } else {
+                pairs.iter_mut().for_each(fill);
+            }
+        }
+    }
+    let slope_rows = slope.as_deref().unwrap_or(&sq);
+    let slope_rowsum = slope_rows
+        .chunks(m)
+        .map(|r| r.iter().fold(T::zero(), |a, &b| a + b))
+        .collect();
+    Ok(Block {
+        gram: sq,
+        slope,
+        slope_rowsum,
+        h,
+    })
+}
+
+/// Evaluates a radial kernel over every batch element and assembles the tensors.
+fn radial_matrices<T: Real, P: RadialProfile>(
+    p: &P,
+    fixed: &Points<T>,
+    updated: &Points<T>,
+    self_form: bool,
+    device: &Device,
+) -> Result<KernelMatrices> {
+    let (b, n, m, d) = (updated.b, updated.n, fixed.n, updated.d);
+    let mut gram = Vec::with_capacity(b * n * m);
+    let mut slope = Vec::with_capacity(if P::SLOPE_IS_VALUE { 0 } else { b * n * m });
+    let mut rowsum = Vec::with_capacity(b * n);
+    let mut bandwidth = Vec::with_capacity(b);
+    for k in 0..b {
+        let blk = radial_block(p, fixed.block(k), updated.block(k), d, self_form)?;
+        gram.extend_from_slice(&blk.gram);
+        if let Some(s) = &blk.slope {
+            slope.extend_from_slice(s);
+        }
+        rowsum.extend_from_slice(&blk.slope_rowsum);
+        bandwidth.push(blk.h);
+    }
+    let batched = updated.batched;
+    let gram = to_tensor(gram, b, n, m, batched, device)?;
+    let slope = if P::SLOPE_IS_VALUE {
+        gram.clone()
+    } else {
+        to_tensor(slope, b, n, m, batched, device)?
+    };
+    let rowsum = to_tensor(rowsum, b, n, 1, batched, device)?;
+    let xt = to_tensor(fixed.data.clone(), b, m, d, batched, device)?;
+    let yt = to_tensor(updated.data.clone(), b, n, d, batched, device)?;
+    // (2 / h) (y_i sum_j w_ij - sum_j w_ij x_j), with 2 / h per batch element.
+    let two_over_h: Vec<T> = bandwidth.iter().map(|h| T::from_f64(2.0 / h)).collect();
+    let scale = to_tensor(two_over_h, b, 1, 1, batched, device)?;
+    let repulsion = yt
+        .broadcast_mul(&rowsum)?
+        .sub(&slope.matmul(&xt)?)?
+        .broadcast_mul(&scale)?;
+    Ok(KernelMatrices {
+        gram,
+        repulsion,
+        bandwidth,
+    })
+}
+
+fn same_layout(a: &Tensor, b: &Tensor, what: &'static str, same_n: bool) -> Result<()> {
+    if a.dtype() != b.dtype() {
+        return Err(KernelError::DTypeMismatch {
+            what,
+            left: a.dtype(),
+            right: b.dtype(),
+        });
+    }
+    let (da, db) = (a.dims(), b.dims());
+    let ok = da.len() == db.len()
+        && da.last() == db.last()
+        && (da.len() < 3 || da[0] == db[0])
+        && (!same_n || da == db);
+    if ok {
+        Ok(())
+    } else {
+        Err(KernelError::Shape {
+            what,
+            expected: format!("a shape compatible with {da:?}"),
+            got: db.to_vec(),
+        })
+    }
+}
+
+impl<P: RadialProfile> Kernel for P {
+    fn name(&self) -> &'static str {
+        P::NAME
+    }
+
+    fn evaluate(&self, x: &Tensor) -> Result<KernelMatrices> {
+        check_dtype(x.dtype(), "particles")?;
+        match x.dtype() {
+            DType::F32 => {
+                let p = Points::<f32>::from_tensor(x, "particles")?;
+                radial_matrices(self, &p, &p, true, x.device())
+            }
+            _ => {
+                let p = Points::<f64>::from_tensor(x, "particles")?;
+                radial_matrices(self, &p, &p, true, x.device())
+            }
+        }
+    }
+
+    fn cross(&self, fixed: &Tensor, updated: &Tensor) -> Result<KernelMatrices> {
+        check_dtype(fixed.dtype(), "fixed particles")?;
+        same_layout(fixed, updated, "updated particles", false)?;
+        match fixed.dtype() {
+            DType::F32 => {
+                let x = Points::<f32>::from_tensor(fixed, "fixed particles")?;
+                let y = Points::<f32>::from_tensor(updated, "updated particles")?;
+                radial_matrices(self, &x, &y, false, fixed.device())
+            }
+            _ => {
+                let x = Points::<f64>::from_tensor(fixed, "fixed particles")?;
+                let y = Points::<f64>::from_tensor(updated, "updated particles")?;
+                radial_matrices(self, &x, &y, false, fixed.device())
+            }
+        }
+    }
+}
+
+impl<P: RadialProfile> SteinKernel for P {
+    fn stein_matrix(&self, x: &Tensor, scores: &Tensor) -> Result<(Tensor, Vec<f64>)> {
+        check_dtype(x.dtype(), "particles")?;
+        same_layout(x, scores, "scores", true)?;
+        let to64 = |t: &Tensor| t.to_dtype(DType::F64).map_err(KernelError::from);
+        let xs = Points::<f64>::from_tensor(&to64(x)?, "particles")?;
+        let ss = Points::<f64>::from_tensor(&to64(scores)?, "scores")?;
+        let (b, n, d) = (xs.b, xs.n, xs.d);
+        let mut out = Vec::with_capacity(b * n * n);
+        let mut hs = Vec::with_capacity(b);
+        for k in 0..b {
+            let (xb, sb) = (xs.block(k), ss.block(k));
+            let mut upper = Vec::with_capacity(n * n.saturating_sub(1) / 2);
+            for i in 0..n {
+                for j in i + 1..n {
+                    upper.push(sq_dist(&xb[i * d..(i + 1) * d], &xb[j * d..(j + 1) * d]));
+                }
+            }
+            let h = self.bandwidth().from_self_distances(n, &mut upper)?;
+            let mut block = vec![0.0; n * n];
+            let parallel = n * n * d >= PARALLEL_WORK;
+            for_each_row(&mut block, n, parallel, |i, row| {
+                let (xi, si) = (&xb[i * d..(i + 1) * d], &sb[i * d..(i + 1) * d]);
+                for (j, v) in row.iter_mut().enumerate() {
+                    let (xj, sj) = (&xb[j * d..(j + 1) * d], &sb[j * d..(j + 1) * d]);
+                    let (mut r2, mut ss, mut sz) = (0.0, 0.0, 0.0);
+                    for a in 0..d {
+                        let z = xi[a] - xj[a];
+                        r2 += z * z;
+                        ss += si[a] * sj[a];
+                        sz += (si[a] - sj[a]) * z;
+                    }
+                    let (f, f1, f2) = self.derivatives(r2 / h);
+                    *v = f * ss - 2.0 / h * f1 * (sz + d as f64) - 4.0 * r2 / (h * h) * f2;
+                }
+            });
+            out.extend_from_slice(&block);
+            hs.push(h);
+        }
+        Ok((to_tensor(out, b, n, n, xs.batched, x.device())?, hs))
+    }
+
+    fn value(&self, x: &[f64], y: &[f64], h: f64) -> f64 {
+        let r2: f64 = x.iter().zip(y).map(|(a, b)| (a - b) * (a - b)).sum();
+        self.derivatives(r2 / h).0
+    }
+}
