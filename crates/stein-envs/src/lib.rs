@@ -4,12 +4,14 @@
 //!   truncated; exact state get/set for step-by-step tests.
 //! * [`Space`]: `Box` and `Discrete`.
 
+pub mod checker;
 pub mod classic;
 pub mod env;
 pub mod error;
 pub mod registry;
 pub mod space;
 pub mod tasks;
+pub mod vec_env;
 pub mod wrappers;
 
 pub use classic::{Acrobot, CartPole, MountainCarContinuous, Pendulum};
@@ -17,3 +19,4 @@ pub use env::{Action, Env, StepInfo, Transition};
 pub use error::{EnvError, Result};
 pub use space::Space;
 pub use tasks::{Cartpole, CartpoleTask, DoublePendulum, Hopper, MultiGoal, Route, Swimmer, TwoRouteMaze};
+pub use vec_env::{VecActions, VecEnv, VecStep};
