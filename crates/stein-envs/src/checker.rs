@@ -391,3 +391,111 @@ pub fn check_env(env: &mut dyn Env, seed: u64) -> Result<CheckReport, CheckFailu
         truncations: a.truncations,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::classic::CartPole;
+    use crate::error::Result;
+
+    /// CartPole with one deliberate flaw.
+    struct Broken {
+        inner: CartPole,
+        flaw: Flaw,
+        resets: u64,
+        space: Space,
+    }
+
+    #[derive(Clone, Copy, PartialEq)]
+    enum Flaw {
+        None,
+        TinySpace,
+        IgnoresSeed,
+        StepsAfterEnd,
+        SetStateNoop,
+        AcceptsAnyAction,
+    }
+
+    impl Broken {
+        fn new(flaw: Flaw) -> Self {
+            let inner = CartPole::new();
+            let space = match flaw {
+                Flaw::TinySpace => Space::uniform_box(4, -0.01, 0.01),
+                _ => inner.observation_space().clone(),
+            };
+            Self {
+                inner,
+                flaw,
+                resets: 0,
+                space,
+            }
+        }
+    }
+
+    impl Env for Broken {
+        fn name(&self) -> &'static str {
+            "Broken"
+        }
+        fn observation_space(&self) -> &Space {
+            &self.space
+        }
+        fn action_space(&self) -> &Space {
+            self.inner.action_space()
+        }
+        fn reset_into(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<()> {
+            self.resets += 1;
+            let seed = if self.flaw == Flaw::IgnoresSeed {
+                Some(self.resets)
+            } else {
+                seed
+            };
+            self.inner.reset_into(seed, obs)
+        }
+        fn step_into(&mut self, action: Action<'_>, obs: &mut [f32]) -> Result<StepInfo> {
+            let action = match (self.flaw, action) {
+                (Flaw::AcceptsAnyAction, Action::Continuous(_)) => Action::Discrete(0),
+                (_, a) => a,
+            };
+            match self.inner.step_into(action, obs) {
+                Err(EnvError::NeedsReset { .. }) if self.flaw == Flaw::StepsAfterEnd => {
+                    self.inner.reset_into(None, obs)?;
+                    Ok(StepInfo {
+                        reward: 0.0,
+                        terminated: false,
+                        truncated: false,
+                    })
+                }
+                r => r,
+            }
+        }
+        fn state(&self) -> Vec<f64> {
+            self.inner.state()
+        }
+        fn set_state(&mut self, state: &[f64]) -> Result<()> {
+            if self.flaw == Flaw::SetStateNoop {
+                return Ok(());
+            }
+            self.inner.set_state(state)
+        }
+        fn observe_into(&self, obs: &mut [f32]) -> Result<()> {
+            self.inner.observe_into(obs)
+        }
+    }
+
+    #[test]
+    fn catches_each_flaw() {
+        assert!(check_env(&mut Broken::new(Flaw::None), 3).is_ok());
+        for (flaw, check) in [
+            (Flaw::TinySpace, "observation in space"),
+            (Flaw::IgnoresSeed, "same seed, same trajectory"),
+            (Flaw::StepsAfterEnd, "step after the end needs a reset"),
+            (Flaw::SetStateNoop, "step after set_state(state())"),
+            (Flaw::AcceptsAnyAction, "invalid input"),
+        ] {
+            match check_env(&mut Broken::new(flaw), 3) {
+                Err(f) => assert_eq!(f.check, check, "{f}"),
+                Ok(r) => panic!("flaw not caught: {r:?}"),
+            }
+        }
+    }
+}

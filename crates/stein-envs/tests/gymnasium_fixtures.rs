@@ -46,7 +46,7 @@ fn load(name: &str) -> Fixture {
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{path}: {e}"))
 }
 
-fn step(env: &mut dyn Env, action: &RecordedAction, buf: &mut Vec<f32>) -> stein_envs::StepInfo {
+fn step(env: &mut dyn Env, action: &RecordedAction, buf: &mut [f32]) -> stein_envs::StepInfo {
     match action {
         RecordedAction::Discrete(a) => env.step_into(Action::Discrete(*a), buf),
         RecordedAction::Continuous(a) => {

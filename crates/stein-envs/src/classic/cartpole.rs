@@ -89,7 +89,8 @@ impl CartPole {
     /// Whether a state is terminal.
     pub fn is_terminal(s: &[f64; 4]) -> bool {
         let (x, theta) = (s[0], s[2]);
-        x < -X_THRESHOLD || x > X_THRESHOLD || theta < -THETA_THRESHOLD || theta > THETA_THRESHOLD
+        !(-X_THRESHOLD..=X_THRESHOLD).contains(&x)
+            || !(-THETA_THRESHOLD..=THETA_THRESHOLD).contains(&theta)
     }
 }
 
@@ -204,7 +205,7 @@ mod tests {
         ));
         env.set_state(&[0.0, 0.0, 0.2094, 0.1]).unwrap();
         assert!(env.step(Action::Discrete(0)).unwrap().terminated);
-        assert!(THETA_THRESHOLD > 0.2094 && THETA_THRESHOLD < 0.2095);
+        const { assert!(THETA_THRESHOLD > 0.2094 && THETA_THRESHOLD < 0.2095) };
     }
 
     #[test]
