@@ -7,11 +7,22 @@ use stein_envs::{Action, Env, EnvError};
 
 #[test]
 fn accelerations_satisfy_the_lagrange_equations() {
-    let (mm, m, l, i, g) = (cp::CART_MASS, cp::POLE_MASS, cp::POLE_COM, cp::POLE_INERTIA, cp::GRAVITY);
+    let (mm, m, l, i, g) = (
+        cp::CART_MASS,
+        cp::POLE_MASS,
+        cp::POLE_COM,
+        cp::POLE_INERTIA,
+        cp::GRAVITY,
+    );
     assert!((i - 0.008417).abs() < 1e-6);
     for k in 0..50 {
         let kf = k as f64;
-        let s = [0.1 * kf - 2.0, (0.7 * kf).sin(), 0.37 * kf, 2.0 * (1.3 * kf).cos()];
+        let s = [
+            0.1 * kf - 2.0,
+            (0.7 * kf).sin(),
+            0.37 * kf,
+            2.0 * (1.3 * kf).cos(),
+        ];
         let f = 10.0 * (0.9 * kf).sin();
         let (xdd, thdd) = accelerations(&s, f);
         let (sn, cs) = s[2].sin_cos();
@@ -30,8 +41,15 @@ fn energy_and_momentum_conserved_with_no_force_and_small_dt() {
         s = integrate(&s, 0.0, 1e-4);
         worst = worst.max((energy(&s) - e0).abs());
     }
-    assert!(worst < 1e-3 * e0.abs().max(1.0), "energy drift {worst} of {e0}");
-    assert!((momentum(&s) - p0).abs() < 1e-3, "momentum {} vs {p0}", momentum(&s));
+    assert!(
+        worst < 1e-3 * e0.abs().max(1.0),
+        "energy drift {worst} of {e0}"
+    );
+    assert!(
+        (momentum(&s) - p0).abs() < 1e-3,
+        "momentum {} vs {p0}",
+        momentum(&s)
+    );
     // The force does work F xd: pushing along the cart's motion adds energy.
     let s = [0.0, 1.0, 0.5, 0.0];
     let h = 1e-6;
@@ -61,7 +79,8 @@ fn swingup_reward_and_termination_at_known_states() {
     let t = env.step(Action::Continuous(&[0.0])).unwrap();
     assert_eq!(t.reward, 1.0);
     assert!(!t.terminated && !t.truncated);
-    env.set_state(&[0.0, 0.0, std::f64::consts::PI, 0.0]).unwrap();
+    env.set_state(&[0.0, 0.0, std::f64::consts::PI, 0.0])
+        .unwrap();
     let t = env.step(Action::Continuous(&[0.0])).unwrap();
     assert!((t.reward + 1.0).abs() < 1e-12);
     env.set_state(&[2.99, 2.0, 0.0, 0.0]).unwrap();

@@ -49,13 +49,19 @@ fn swimmer_drag_decays_motion() {
     for _ in 0..50 {
         env.step(Action::Continuous(&[0.0, 0.0])).unwrap();
         let e = env.kinetic_energy();
-        assert!(e <= last * (1.0 + 1e-6), "kinetic energy rose: {last} -> {e}");
+        assert!(
+            e <= last * (1.0 + 1e-6),
+            "kinetic energy rose: {last} -> {e}"
+        );
         last = e;
     }
     let p = env.linear_momentum();
     assert!(last < 0.05 * e0, "drag should dissipate: {e0} -> {last}");
     // Drag opposes motion: momentum keeps its direction and shrinks.
-    assert!(p[0] > 0.0 && p[0] < 0.3 * p0[0], "momentum {p:?} from {p0:?}");
+    assert!(
+        p[0] > 0.0 && p[0] < 0.3 * p0[0],
+        "momentum {p:?} from {p0:?}"
+    );
 }
 
 /// A travelling-wave controller: each joint tracks `0.9 sin(w t - j lag)`
@@ -90,7 +96,10 @@ fn swimmer_travelling_wave_swims_forward_and_reverse_wave_backward() {
     assert!(back < -0.6, "backward wave moved {back}");
     // Reward is the root's x velocity minus a small control cost: it sums to
     // displacement / dt.
-    assert!((ret * 0.04 - fwd).abs() < 0.02 * fwd.abs(), "{ret} vs {fwd}");
+    assert!(
+        (ret * 0.04 - fwd).abs() < 0.02 * fwd.abs(),
+        "{ret} vs {fwd}"
+    );
 }
 
 #[test]
@@ -211,4 +220,3 @@ fn episodic_variants_pay_the_sum_at_the_end() {
         }
     }
 }
-

@@ -1,10 +1,10 @@
 //! Equations tests of the double pendulum, multigoal and maze tasks.
 
+use std::f64::consts::PI;
 use stein_envs::tasks::double_pendulum::{self as dp, DoublePendulum};
 use stein_envs::tasks::maze::{self, MazeReward, Route, TwoRouteMaze};
 use stein_envs::tasks::multigoal::{self as mg, MultiGoal};
 use stein_envs::{Action, Env, EnvError};
-use std::f64::consts::PI;
 
 #[test]
 fn double_pendulum_energy_conserved_without_torque_and_power_with_it() {
@@ -22,15 +22,28 @@ fn double_pendulum_energy_conserved_without_torque_and_power_with_it() {
     };
     let (coarse, fine) = (drift(1e-4), drift(1e-5));
     assert!(fine < 3e-3, "energy drift {fine}");
-    assert!(fine < 0.2 * coarse, "drift {coarse} -> {fine} does not shrink with dt");
+    assert!(
+        fine < 0.2 * coarse,
+        "drift {coarse} -> {fine} does not shrink with dt"
+    );
     // The elbow torque's power is u (w2 - w1): checks the equations of motion.
     for k in 0..20 {
         let kf = k as f64;
-        let s = [kf.sin() * 3.0, (0.3 * kf).cos(), kf * 0.7, (1.1 * kf).sin() * 2.0];
+        let s = [
+            kf.sin() * 3.0,
+            (0.3 * kf).cos(),
+            kf * 0.7,
+            (1.1 * kf).sin() * 2.0,
+        ];
         let u = 20.0 * (0.5 * kf).cos();
         let h = 1e-5;
-        let de = (dp::energy(&dp::integrate(&s, u, h)) - dp::energy(&dp::integrate(&s, u, -h))) / (2.0 * h);
-        assert!((de - u * (s[3] - s[1])).abs() < 1e-6 * (1.0 + u.abs()), "{de} vs {}", u * (s[3] - s[1]));
+        let de = (dp::energy(&dp::integrate(&s, u, h)) - dp::energy(&dp::integrate(&s, u, -h)))
+            / (2.0 * h);
+        assert!(
+            (de - u * (s[3] - s[1])).abs() < 1e-6 * (1.0 + u.abs()),
+            "{de} vs {}",
+            u * (s[3] - s[1])
+        );
     }
     // At the env's own step, small swings neither blow up nor die out.
     let mut env = DoublePendulum::new();
@@ -40,7 +53,10 @@ fn double_pendulum_energy_conserved_without_torque_and_power_with_it() {
         env.step(Action::Continuous(&[0.0])).unwrap();
         let s = env.state();
         let e = dp::energy(&[s[0], s[1], s[2], s[3]]);
-        assert!((e - e0).abs() < 0.05 * (e0 - dp::energy(&[0.0; 4])), "{e} vs {e0}");
+        assert!(
+            (e - e0).abs() < 0.05 * (e0 - dp::energy(&[0.0; 4])),
+            "{e} vs {e0}"
+        );
     }
 }
 
@@ -83,7 +99,10 @@ fn double_pendulum_reset_distribution() {
         assert!(s[1].abs() < 0.06 && s[3].abs() < 0.06);
     }
     let (m, sd) = (m / n as f64, (v / n as f64).sqrt());
-    assert!(m.abs() < 0.01 && (sd - 0.1).abs() < 0.01, "mean {m} sd {sd}");
+    assert!(
+        m.abs() < 0.01 && (sd - 0.1).abs() < 0.01,
+        "mean {m} sd {sd}"
+    );
 }
 
 #[test]
@@ -95,7 +114,10 @@ fn multigoal_reward_done_and_clip() {
     let t = env.step(Action::Continuous(&[0.5, 0.0])).unwrap();
     assert!(t.terminated && (t.reward - 2.5).abs() < 1e-12);
     assert_eq!(env.reached_goal(), Some(0));
-    assert!(matches!(env.step(Action::Continuous(&[0.0, 0.0])), Err(EnvError::NeedsReset { .. })));
+    assert!(matches!(
+        env.step(Action::Continuous(&[0.0, 0.0])),
+        Err(EnvError::NeedsReset { .. })
+    ));
     // Actions clip to [-1, 1] and positions to [-7, 7].
     env.set_state(&[6.8, 0.0]).unwrap();
     let t = env.step(Action::Continuous(&[3.0, 0.0])).unwrap();
@@ -149,11 +171,21 @@ fn maze_walls_block_and_slide() {
     env.reset(Some(0)).unwrap();
     let mut x = 12345u64;
     for _ in 0..3000 {
-        x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        let a = [((x >> 33) as f32 / (1u64 << 31) as f32) * 2.0 - 1.0, ((x >> 11 & 0xfffff) as f32 / 1048576.0) * 2.0 - 1.0];
-        let t = env.step(Action::Continuous(&[a[0] * 1.5, a[1] * 1.5])).unwrap();
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let a = [
+            ((x >> 33) as f32 / (1u64 << 31) as f32) * 2.0 - 1.0,
+            ((x >> 11 & 0xfffff) as f32 / 1048576.0) * 2.0 - 1.0,
+        ];
+        let t = env
+            .step(Action::Continuous(&[a[0] * 1.5, a[1] * 1.5]))
+            .unwrap();
         let p = env.position();
-        assert!(!maze::WALLS[0].contains_strict(p), "inside the wall at {p:?}");
+        assert!(
+            !maze::WALLS[0].contains_strict(p),
+            "inside the wall at {p:?}"
+        );
         assert!(p[0] >= 0.0 && p[0] <= 10.0 && p[1] >= -4.0 && p[1] <= 4.0);
         if t.terminated {
             env.reset(None).unwrap();
@@ -172,7 +204,10 @@ fn follow(env: &mut TwoRouteMaze, waypoints: &[[f64; 2]]) -> (usize, f64, Vec<[f
         if (d[0] * d[0] + d[1] * d[1]).sqrt() < 0.3 && k + 1 < waypoints.len() {
             k += 1;
         }
-        let a = [(d[0] / 0.3).clamp(-1.0, 1.0) as f32, (d[1] / 0.3).clamp(-1.0, 1.0) as f32];
+        let a = [
+            (d[0] / 0.3).clamp(-1.0, 1.0) as f32,
+            (d[1] / 0.3).clamp(-1.0, 1.0) as f32,
+        ];
         let t = env.step(Action::Continuous(&a)).unwrap();
         ret += t.reward;
         path.push(env.position());
@@ -205,8 +240,14 @@ fn maze_both_routes_reach_the_goal_and_are_identified() {
     }
     // A trajectory that never goes round the block has no route; one that
     // tries the top, turns back and goes below counts as the lower route.
-    assert_eq!(maze::route_of(&[[1.0, 0.0], [2.0, 1.0], [2.9, 0.0]]), Route::None);
-    assert_eq!(maze::route_of(&[[3.5, 3.0], [2.0, 0.0], [4.0, -3.0], [8.0, 0.0]]), Route::Lower);
+    assert_eq!(
+        maze::route_of(&[[1.0, 0.0], [2.0, 1.0], [2.9, 0.0]]),
+        Route::None
+    );
+    assert_eq!(
+        maze::route_of(&[[3.5, 3.0], [2.0, 0.0], [4.0, -3.0], [8.0, 0.0]]),
+        Route::Lower
+    );
     // Straight at the wall: blocked, never reaches the goal.
     let mut env = TwoRouteMaze::default();
     env.reset(Some(1)).unwrap();

@@ -272,7 +272,11 @@ impl Env for Cartpole {
         let reward = reward(self.task, &self.state, force);
         self.ready = !terminated;
         self.write_obs(obs);
-        Ok(StepInfo { reward, terminated, truncated: false })
+        Ok(StepInfo {
+            reward,
+            terminated,
+            truncated: false,
+        })
     }
 
     fn state(&self) -> Vec<f64> {

@@ -121,7 +121,10 @@ pub fn energy(s: &[f64; 4]) -> f64 {
 /// The true tip of link 2.
 pub fn tip(s: &[f64; 4]) -> [f64; 2] {
     let (th1, th2) = (s[0], s[2]);
-    [LINK_LENGTH * (th1.sin() + th2.sin()), -LINK_LENGTH * (th1.cos() + th2.cos())]
+    [
+        LINK_LENGTH * (th1.sin() + th2.sin()),
+        -LINK_LENGTH * (th1.cos() + th2.cos()),
+    ]
 }
 
 /// Reward at state `s`: minus the tip's distance from `(0, 2L)`.
@@ -211,7 +214,11 @@ impl Env for DoublePendulum {
             self.state = integrate(&self.state, u, PHYSICS_DT);
         }
         self.write_obs(obs);
-        Ok(StepInfo { reward: reward(&self.state), terminated: false, truncated: false })
+        Ok(StepInfo {
+            reward: reward(&self.state),
+            terminated: false,
+            truncated: false,
+        })
     }
 
     fn state(&self) -> Vec<f64> {

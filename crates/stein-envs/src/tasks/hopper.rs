@@ -49,11 +49,11 @@
 //! * [`RewardMode::Episodic`]: 0 each step, the summed dense reward on the
 //!   terminating step or on step [`HOPPER_HORIZON`].
 
+pub use super::physics::RewardMode;
 use super::physics::{
     capsule_mass_inertia, place_chain, wrap, Axis, BodyState, Episodic, JointSpec, LinkSpec,
     ModelSpec, World,
 };
-pub use super::physics::RewardMode;
 use crate::env::{Action, Env, StepInfo};
 use crate::error::Result;
 use crate::space::Space;
@@ -101,7 +101,14 @@ const DENSITY: f64 = 1000.0;
 fn model() -> ModelSpec {
     let link = |len: f64, r: f64, axis: Axis, friction: f64| {
         let (mass, inertia) = capsule_mass_inertia(len, r, DENSITY);
-        LinkSpec { half_length: len / 2.0, radius: r, axis, mass, inertia, friction }
+        LinkSpec {
+            half_length: len / 2.0,
+            radius: r,
+            axis,
+            mass,
+            inertia,
+            friction,
+        }
     };
     let deg = PI / 180.0;
     ModelSpec {
@@ -151,13 +158,23 @@ fn generalised(b: &[BodyState; N_LINKS]) -> ([f64; 6], [f64; 6]) {
         wrap(b[2].angle - b[1].angle),
         wrap(b[3].angle - b[2].angle),
     ];
-    let v = [b[0].vx, b[0].vy, -b[0].w, b[1].w - b[0].w, b[2].w - b[1].w, b[3].w - b[2].w];
+    let v = [
+        b[0].vx,
+        b[0].vy,
+        -b[0].w,
+        b[1].w - b[0].w,
+        b[2].w - b[1].w,
+        b[3].w - b[2].w,
+    ];
     (q, v)
 }
 
 /// Whether a hopper with generalised coordinates `(q, v)` is healthy.
 pub fn is_healthy(q: &[f64; 6], v: &[f64; 6]) -> bool {
-    let in_range = q[2..].iter().chain(v.iter()).all(|x| x.abs() < HEALTHY_STATE);
+    let in_range = q[2..]
+        .iter()
+        .chain(v.iter())
+        .all(|x| x.abs() < HEALTHY_STATE);
     q[1] > HEALTHY_Z && q[2].abs() < HEALTHY_ANGLE && in_range
 }
 
@@ -227,9 +244,19 @@ impl Hopper {
     /// kinematics from the torso centre).
     pub fn set_generalised(&mut self, q: &[f64; 6], v: &[f64; 6]) -> Result<()> {
         if q.iter().chain(v.iter()).any(|x| !x.is_finite()) {
-            return Err(crate::error::EnvError::NonFinite { env: self.name(), what: "state" });
+            return Err(crate::error::EnvError::NonFinite {
+                env: self.name(),
+                what: "state",
+            });
         }
-        self.bodies[0] = BodyState { x: q[0], y: q[1], angle: -q[2], vx: v[0], vy: v[1], w: -v[2] };
+        self.bodies[0] = BodyState {
+            x: q[0],
+            y: q[1],
+            angle: -q[2],
+            vx: v[0],
+            vy: v[1],
+            w: -v[2],
+        };
         place_chain(&self.spec, &mut self.bodies, &q[3..], &v[3..]);
         self.ready = true;
         self.started = true;
@@ -293,7 +320,11 @@ impl Env for Hopper {
         if !self.ready {
             return Err(super::needs_reset(name, self.started));
         }
-        let a = [super::clip_unit(a[0]), super::clip_unit(a[1]), super::clip_unit(a[2])];
+        let a = [
+            super::clip_unit(a[0]),
+            super::clip_unit(a[1]),
+            super::clip_unit(a[2]),
+        ];
         let x_before = self.bodies[0].x;
         let mut world = World::build(&self.spec, &self.bodies);
         for _ in 0..FRAME_SKIP {
@@ -309,8 +340,7 @@ impl Env for Hopper {
         world.read_unwrapped(&prev, &mut self.bodies);
         let healthy = self.healthy();
         let dt = PHYSICS_DT * FRAME_SKIP as f64;
-        let dense = (self.bodies[0].x - x_before) / dt
-            + if healthy { HEALTHY_REWARD } else { 0.0 }
+        let dense = (self.bodies[0].x - x_before) / dt + if healthy { HEALTHY_REWARD } else { 0.0 }
             - CTRL_COST * a.iter().map(|x| x * x).sum::<f64>();
         let terminated = !healthy;
         let reward = match self.mode {
@@ -319,7 +349,11 @@ impl Env for Hopper {
         };
         self.ready = !terminated;
         self.write_obs(obs);
-        Ok(StepInfo { reward, terminated, truncated: false })
+        Ok(StepInfo {
+            reward,
+            terminated,
+            truncated: false,
+        })
     }
 
     fn state(&self) -> Vec<f64> {

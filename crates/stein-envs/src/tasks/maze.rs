@@ -58,9 +58,19 @@ impl Rect {
 }
 
 /// The arena (outer walls).
-pub const ARENA: Rect = Rect { x0: 0.0, x1: 10.0, y0: -4.0, y1: 4.0 };
+pub const ARENA: Rect = Rect {
+    x0: 0.0,
+    x1: 10.0,
+    y0: -4.0,
+    y1: 4.0,
+};
 /// The wall blocks inside the arena.
-pub const WALLS: [Rect; 1] = [Rect { x0: 3.0, x1: 7.0, y0: -2.0, y1: 2.0 }];
+pub const WALLS: [Rect; 1] = [Rect {
+    x0: 3.0,
+    x1: 7.0,
+    y0: -2.0,
+    y1: 2.0,
+}];
 /// Centre of the start distribution.
 pub const START: [f64; 2] = [1.0, 0.0];
 /// Half-width of the uniform start noise per axis.
@@ -116,7 +126,12 @@ fn corridor(p: [f64; 2]) -> Route {
 /// Using the last corridor visit means a trajectory that tried one side,
 /// turned back and went round the other counts as the second.
 pub fn route_of(positions: &[[f64; 2]]) -> Route {
-    positions.iter().rev().map(|&p| corridor(p)).find(|r| *r != Route::None).unwrap_or(Route::None)
+    positions
+        .iter()
+        .rev()
+        .map(|&p| corridor(p))
+        .find(|r| *r != Route::None)
+        .unwrap_or(Route::None)
 }
 
 /// The position after moving from `p` by `d` (already scaled), with blocking
@@ -125,13 +140,21 @@ pub fn move_point(p: [f64; 2], d: [f64; 2]) -> [f64; 2] {
     let mut q = p;
     for axis in 0..2 {
         let mut v = q[axis] + d[axis];
-        let (lo, hi) = if axis == 0 { (ARENA.x0, ARENA.x1) } else { (ARENA.y0, ARENA.y1) };
+        let (lo, hi) = if axis == 0 {
+            (ARENA.x0, ARENA.x1)
+        } else {
+            (ARENA.y0, ARENA.y1)
+        };
         v = v.clamp(lo, hi);
         let mut cand = q;
         cand[axis] = v;
         for w in &WALLS {
             if w.contains_strict(cand) {
-                let (face_lo, face_hi) = if axis == 0 { (w.x0, w.x1) } else { (w.y0, w.y1) };
+                let (face_lo, face_hi) = if axis == 0 {
+                    (w.x0, w.x1)
+                } else {
+                    (w.y0, w.y1)
+                };
                 cand[axis] = if d[axis] > 0.0 { face_lo } else { face_hi };
             }
         }
@@ -247,7 +270,10 @@ impl Env for TwoRouteMaze {
         if !self.ready {
             return Err(super::needs_reset(name, self.started));
         }
-        let d = [MAX_STEP * super::clip_unit(a[0]), MAX_STEP * super::clip_unit(a[1])];
+        let d = [
+            MAX_STEP * super::clip_unit(a[0]),
+            MAX_STEP * super::clip_unit(a[1]),
+        ];
         let old = self.pos;
         self.pos = move_point(old, d);
         let c = corridor(self.pos);
@@ -261,7 +287,11 @@ impl Env for TwoRouteMaze {
         }
         self.ready = !terminated;
         self.write_obs(obs);
-        Ok(StepInfo { reward, terminated, truncated: false })
+        Ok(StepInfo {
+            reward,
+            terminated,
+            truncated: false,
+        })
     }
 
     fn state(&self) -> Vec<f64> {

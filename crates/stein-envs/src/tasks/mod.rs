@@ -26,7 +26,7 @@ pub mod swimmer;
 pub use cartpole_swingup::{Cartpole, CartpoleTask};
 pub use double_pendulum::DoublePendulum;
 pub use hopper::Hopper;
-pub use maze::{Route, TwoRouteMaze};
+pub use maze::{MazeReward, Route, TwoRouteMaze};
 pub use multigoal::MultiGoal;
 pub use physics::RewardMode;
 pub use swimmer::Swimmer;
@@ -49,13 +49,23 @@ pub(crate) fn continuous_action<'a>(
     dim: usize,
 ) -> Result<&'a [f32]> {
     match action {
-        Action::Discrete(_) => Err(EnvError::ActionKind { env, expected: "continuous" }),
+        Action::Discrete(_) => Err(EnvError::ActionKind {
+            env,
+            expected: "continuous",
+        }),
         Action::Continuous(a) => {
             if a.len() != dim {
-                return Err(EnvError::ActionShape { env, expected: dim, got: a.len() });
+                return Err(EnvError::ActionShape {
+                    env,
+                    expected: dim,
+                    got: a.len(),
+                });
             }
             if a.iter().any(|v| !v.is_finite()) {
-                return Err(EnvError::NonFinite { env, what: "action" });
+                return Err(EnvError::NonFinite {
+                    env,
+                    what: "action",
+                });
             }
             Ok(a)
         }
@@ -65,7 +75,11 @@ pub(crate) fn continuous_action<'a>(
 /// Checks an observation buffer's length.
 pub(crate) fn check_obs(env: &'static str, obs: &[f32], dim: usize) -> Result<()> {
     if obs.len() != dim {
-        return Err(EnvError::BufferShape { what: env, expected: dim, got: obs.len() });
+        return Err(EnvError::BufferShape {
+            what: env,
+            expected: dim,
+            got: obs.len(),
+        });
     }
     Ok(())
 }
@@ -73,7 +87,11 @@ pub(crate) fn check_obs(env: &'static str, obs: &[f32], dim: usize) -> Result<()
 /// Checks a state given to `set_state`: its length and that it is finite.
 pub(crate) fn check_state(env: &'static str, state: &[f64], dim: usize) -> Result<()> {
     if state.len() != dim {
-        return Err(EnvError::StateShape { env, expected: dim, got: state.len() });
+        return Err(EnvError::StateShape {
+            env,
+            expected: dim,
+            got: state.len(),
+        });
     }
     if state.iter().any(|v| !v.is_finite()) {
         return Err(EnvError::NonFinite { env, what: "state" });
@@ -85,7 +103,11 @@ pub(crate) fn check_state(env: &'static str, state: &[f64], dim: usize) -> Resul
 pub(crate) fn needs_reset(env: &'static str, started: bool) -> EnvError {
     EnvError::NeedsReset {
         env,
-        what: if started { "the episode has ended" } else { "step before the first reset" },
+        what: if started {
+            "the episode has ended"
+        } else {
+            "step before the first reset"
+        },
     }
 }
 

@@ -45,7 +45,10 @@ pub const MULTIGOAL_HORIZON: usize = 30;
 /// position clipped to `[-7, 7]`).
 pub fn transition(s: [f64; 2], a: [f64; 2]) -> [f64; 2] {
     let a = clip_action(a);
-    [(s[0] + a[0]).clamp(-BOUND, BOUND), (s[1] + a[1]).clamp(-BOUND, BOUND)]
+    [
+        (s[0] + a[0]).clamp(-BOUND, BOUND),
+        (s[1] + a[1]).clamp(-BOUND, BOUND),
+    ]
 }
 
 fn clip_action(a: [f64; 2]) -> [f64; 2] {
@@ -62,7 +65,9 @@ pub fn goal_cost(p: [f64; 2]) -> f64 {
 
 /// The goal whose threshold disc holds `p`, if any.
 pub fn goal_at(p: [f64; 2]) -> Option<usize> {
-    GOALS.iter().position(|g| ((p[0] - g[0]).powi(2) + (p[1] - g[1]).powi(2)).sqrt() < GOAL_THRESHOLD)
+    GOALS
+        .iter()
+        .position(|g| ((p[0] - g[0]).powi(2) + (p[1] - g[1]).powi(2)).sqrt() < GOAL_THRESHOLD)
 }
 
 /// The reward of taking action `a` at position `s` (any real `s` and `a`;
@@ -71,7 +76,11 @@ pub fn goal_at(p: [f64; 2]) -> Option<usize> {
 pub fn reward(s: [f64; 2], a: [f64; 2]) -> f64 {
     let a = clip_action(a);
     let next = transition(s, a);
-    let bonus = if goal_at(next).is_some() { GOAL_REWARD } else { 0.0 };
+    let bonus = if goal_at(next).is_some() {
+        GOAL_REWARD
+    } else {
+        0.0
+    };
     -ACTION_COST * (a[0] * a[0] + a[1] * a[1]) - DISTANCE_COST * goal_cost(next) + bonus
 }
 
@@ -163,7 +172,11 @@ impl Env for MultiGoal {
         let terminated = goal_at(self.pos).is_some();
         self.ready = !terminated;
         self.write_obs(obs);
-        Ok(StepInfo { reward, terminated, truncated: false })
+        Ok(StepInfo {
+            reward,
+            terminated,
+            truncated: false,
+        })
     }
 
     fn state(&self) -> Vec<f64> {

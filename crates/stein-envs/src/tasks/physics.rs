@@ -82,7 +82,14 @@ impl BodyState {
     }
 
     pub fn from_slice(s: &[f64]) -> Self {
-        BodyState { x: s[0], y: s[1], angle: s[2], vx: s[3], vy: s[4], w: s[5] }
+        BodyState {
+            x: s[0],
+            y: s[1],
+            angle: s[2],
+            vx: s[3],
+            vy: s[4],
+            w: s[5],
+        }
     }
 
     /// World position of a point given in the link's frame.
@@ -184,8 +191,10 @@ impl World {
     /// A fresh world with the links at `states` (links collide with the ground
     /// only, never with each other).
     pub fn build(spec: &ModelSpec, states: &[BodyState]) -> World {
-        let mut params = IntegrationParameters::default();
-        params.dt = spec.dt as f32;
+        let params = IntegrationParameters {
+            dt: spec.dt as f32,
+            ..Default::default()
+        };
         let mut bodies = RigidBodySet::new();
         let mut colliders = ColliderSet::new();
         let mut impulse_joints = ImpulseJointSet::new();
@@ -213,25 +222,40 @@ impl World {
                 .friction(link.friction as f32)
                 .friction_combine_rule(CoefficientCombineRule::Max)
                 .restitution(0.0)
-                .collision_groups(InteractionGroups::new(LINKS, GROUND, InteractionTestMode::And));
+                .collision_groups(InteractionGroups::new(
+                    LINKS,
+                    GROUND,
+                    InteractionTestMode::And,
+                ));
             colliders.insert_with_parent(collider, h, &mut bodies);
             handles.push(h);
         }
         for j in &spec.joints {
             let joint = RevoluteJointBuilder::new()
-                .local_anchor1(Vector::new(j.anchor_parent[0] as f32, j.anchor_parent[1] as f32))
-                .local_anchor2(Vector::new(j.anchor_child[0] as f32, j.anchor_child[1] as f32))
+                .local_anchor1(Vector::new(
+                    j.anchor_parent[0] as f32,
+                    j.anchor_parent[1] as f32,
+                ))
+                .local_anchor2(Vector::new(
+                    j.anchor_child[0] as f32,
+                    j.anchor_child[1] as f32,
+                ))
                 .limits([j.limits[0] as f32, j.limits[1] as f32])
                 .contacts_enabled(false);
             impulse_joints.insert(handles[j.parent], handles[j.child], joint, true);
         }
         if let Some(friction) = spec.ground_friction {
-            let ground = bodies.insert(RigidBodyBuilder::fixed().translation(Vector::new(0.0, -1.0)));
+            let ground =
+                bodies.insert(RigidBodyBuilder::fixed().translation(Vector::new(0.0, -1.0)));
             let collider = ColliderBuilder::cuboid(1000.0, 1.0)
                 .friction(friction as f32)
                 .friction_combine_rule(CoefficientCombineRule::Max)
                 .restitution(0.0)
-                .collision_groups(InteractionGroups::new(GROUND, LINKS, InteractionTestMode::And));
+                .collision_groups(InteractionGroups::new(
+                    GROUND,
+                    LINKS,
+                    InteractionTestMode::And,
+                ));
             colliders.insert_with_parent(collider, ground, &mut bodies);
         }
         World {
@@ -330,7 +354,11 @@ pub(crate) struct Episodic {
 
 impl Episodic {
     pub fn new(horizon: usize) -> Self {
-        Episodic { horizon, sum: 0.0, steps: 0 }
+        Episodic {
+            horizon,
+            sum: 0.0,
+            steps: 0,
+        }
     }
 
     pub fn reset(&mut self) {
@@ -360,4 +388,69 @@ pub enum RewardMode {
     /// 0 every step, the episode's sum on its last step (termination or the
     /// task's horizon, counted by the env).
     Episodic,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn capsule_masses_match_mujoco() {
+        // Swimmer links (REFERENCES section 7: mass 35.6, transverse inertia 3.92).
+        let (m, i) = capsule_mass_inertia(1.0, 0.1, 1000.0);
+        assert!(
+            (m - 35.6).abs() < 0.01 && (i - 3.92).abs() < 0.01,
+            "{m} {i}"
+        );
+        // Hopper: torso, thigh, leg, foot.
+        for ((len, r), want) in [(0.4, 0.05), (0.45, 0.05), (0.5, 0.04), (0.39, 0.06)]
+            .into_iter()
+            .zip([3.67, 4.06, 2.78, 5.32])
+        {
+            let (m, _) = capsule_mass_inertia(len, r, 1000.0);
+            assert!((m - want).abs() < 0.01, "{m} vs {want}");
+        }
+    }
+
+    #[test]
+    fn wrap_and_chain_kinematics() {
+        assert!((wrap(3.0 * PI) - PI).abs() < 1e-12);
+        assert!((wrap(-0.5) + 0.5).abs() < 1e-15);
+        let link = LinkSpec {
+            half_length: 0.5,
+            radius: 0.1,
+            axis: Axis::X,
+            mass: 1.0,
+            inertia: 1.0,
+            friction: 0.0,
+        };
+        let spec = ModelSpec {
+            links: vec![link; 2],
+            joints: vec![JointSpec {
+                parent: 0,
+                child: 1,
+                anchor_parent: [-0.5, 0.0],
+                anchor_child: [0.5, 0.0],
+                limits: [-1.0, 1.0],
+            }],
+            gravity: 0.0,
+            dt: 0.01,
+            ground_friction: None,
+        };
+        let mut s = [
+            BodyState {
+                w: 1.0,
+                ..BodyState::default()
+            },
+            BodyState::default(),
+        ];
+        place_chain(&spec, &mut s, &[PI / 2.0], &[0.5]);
+        // Joint at (-0.5, 0); child turned by 90 deg: centre 0.5 below it.
+        assert!((s[1].x + 0.5).abs() < 1e-12 && (s[1].y + 0.5).abs() < 1e-12);
+        // The joint point moves the same on both links.
+        let vp = s[0].point_velocity([-0.5, 0.0]);
+        let vc = s[1].point_velocity([0.5, 0.0]);
+        assert!((vp[0] - vc[0]).abs() < 1e-12 && (vp[1] - vc[1]).abs() < 1e-12);
+        assert_eq!(s[1].w, 1.5);
+    }
 }

@@ -47,11 +47,11 @@
 //! * [`RewardMode::Episodic`]: 0 each step, the episode's summed dense reward
 //!   on step [`SWIMMER_HORIZON`] (the env never terminates).
 
+pub use super::physics::RewardMode;
 use super::physics::{
     capsule_mass_inertia, place_chain, wrap, Axis, BodyState, Episodic, JointSpec, LinkSpec,
     ModelSpec, World,
 };
-pub use super::physics::RewardMode;
 use crate::env::{Action, Env, StepInfo};
 use crate::error::Result;
 use crate::space::Space;
@@ -186,13 +186,18 @@ impl Swimmer {
     /// Total linear momentum of the chain.
     pub fn linear_momentum(&self) -> [f64; 2] {
         let m = self.spec.links[0].mass;
-        self.bodies.iter().fold([0.0, 0.0], |p, b| [p[0] + m * b.vx, p[1] + m * b.vy])
+        self.bodies
+            .iter()
+            .fold([0.0, 0.0], |p, b| [p[0] + m * b.vx, p[1] + m * b.vy])
     }
 
     /// Total kinetic energy of the chain.
     pub fn kinetic_energy(&self) -> f64 {
         let (m, i) = (self.spec.links[0].mass, self.spec.links[0].inertia);
-        self.bodies.iter().map(|b| 0.5 * m * (b.vx * b.vx + b.vy * b.vy) + 0.5 * i * b.w * b.w).sum()
+        self.bodies
+            .iter()
+            .map(|b| 0.5 * m * (b.vx * b.vx + b.vy * b.vy) + 0.5 * i * b.w * b.w)
+            .sum()
     }
 
     /// Joint angles (child minus parent).
@@ -205,7 +210,16 @@ impl Swimmer {
         let b = &self.bodies;
         let [j1, j2] = self.joint_angles();
         let v = b[0].point_velocity(ROOT_LOCAL);
-        let vals = [b[0].angle, j1, j2, v[0], v[1], b[0].w, b[1].w - b[0].w, b[2].w - b[1].w];
+        let vals = [
+            b[0].angle,
+            j1,
+            j2,
+            v[0],
+            v[1],
+            b[0].w,
+            b[1].w - b[0].w,
+            b[2].w - b[1].w,
+        ];
         for (o, x) in obs.iter_mut().zip(vals) {
             *o = x as f32;
         }
@@ -248,7 +262,11 @@ impl Env for Swimmer {
         let angle = u[2];
         let root = [u[0], u[1]];
         let (rv, w) = ([u[5], u[6]], u[7]);
-        let mut torso = BodyState { angle, w, ..BodyState::default() };
+        let mut torso = BodyState {
+            angle,
+            w,
+            ..BodyState::default()
+        };
         let r = super::physics::rotate(angle, ROOT_LOCAL);
         torso.x = root[0] - r[0];
         torso.y = root[1] - r[1];
@@ -296,7 +314,11 @@ impl Env for Swimmer {
             RewardMode::Episodic => self.episodic.step(dense, false),
         };
         self.write_obs(obs);
-        Ok(StepInfo { reward, terminated: false, truncated: false })
+        Ok(StepInfo {
+            reward,
+            terminated: false,
+            truncated: false,
+        })
     }
 
     fn state(&self) -> Vec<f64> {
