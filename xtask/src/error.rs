@@ -1,0 +1,50 @@
+//! The error type of xtask.
+
+use std::path::PathBuf;
+
+/// Everything that can stop a command.
+#[derive(Debug, thiserror::Error)]
+pub enum XtaskError {
+    /// Bad command-line input (unknown experiment, bad value): exit code 2.
+    #[error("{0}")]
+    Usage(String),
+    #[error("stein-ops: {0}")]
+    Ops(#[from] stein_ops::OpsError),
+    #[error("stein-kernels: {0}")]
+    Kernel(#[from] stein_kernels::KernelError),
+    #[error("candle: {0}")]
+    Candle(#[from] candle_core::Error),
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("json: {0}")]
+    Json(#[from] serde_json::Error),
+    #[error("plot {path}: {reason}")]
+    Plot { path: PathBuf, reason: String },
+    /// `--strict` and some threshold failed.
+    #[error("thresholds failed in: {0}")]
+    ThresholdsFailed(String),
+    /// A number that came out NaN or infinite, with where.
+    #[error("non-finite {what}")]
+    NonFinite { what: String },
+}
+
+impl XtaskError {
+    /// The process exit code for this error.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            XtaskError::Usage(_) => 2,
+            _ => 1,
+        }
+    }
+
+    pub fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> XtaskError {
+        let path = path.into();
+        move |source| XtaskError::Io { path, source }
+    }
+}
+
+/// Result alias of xtask.
+pub type Result<T> = std::result::Result<T, XtaskError>;
