@@ -5,7 +5,7 @@ use crate::sweep::seeded_rng;
 use candle_core::{DType, Device};
 use serde_json::json;
 use std::time::Instant;
-use stein_kernels::Rbf;
+use stein_kernels::{Bandwidth, Kernel, Rbf};
 use stein_ops::rng::randn;
 use stein_ops::{svgd_direction, Terms};
 
@@ -22,6 +22,11 @@ pub fn registry() -> Vec<Bench> {
         description:
             "svgd_direction with the median-bandwidth RBF (bandwidth included), n x d x dtype grid",
         run: svgd,
+    },
+    Bench {
+        name: "svgd-parts",
+        description: "where an n = 1000, d = 10 direction's time goes: RBF with a fixed bandwidth, RBF with the median, the whole direction",
+        run: svgd_parts,
     }]
 }
 
@@ -94,6 +99,60 @@ fn svgd() -> Result<()> {
                 });
                 println!("{line}");
             }
+        }
+    }
+    Ok(())
+}
+
+fn svgd_parts() -> Result<()> {
+    let (n, d) = (1000usize, 10usize);
+    let mut rng = seeded_rng("bench-svgd", 1);
+    for dtype in [DType::F32, DType::F64] {
+        let x = randn(&mut rng, &[n, d], dtype, &Device::Cpu)?;
+        let scores = x.neg()?;
+        let median = Rbf::default();
+        let h = median.evaluate(&x)?.bandwidth[0];
+        let fixed = Rbf::new(Bandwidth::fixed(h)?)?;
+        let dt = if dtype == DType::F32 { "f32" } else { "f64" };
+        let cases: [(&str, &dyn Fn() -> Result<()>); 3] = [
+            ("rbf_evaluate_fixed", &|| {
+                std::hint::black_box(fixed.evaluate(&x)?);
+                Ok(())
+            }),
+            ("rbf_evaluate_median", &|| {
+                std::hint::black_box(median.evaluate(&x)?);
+                Ok(())
+            }),
+            ("svgd_direction", &|| {
+                std::hint::black_box(svgd_direction(&x, &scores, &median, 1.0, Terms::default())?);
+                Ok(())
+            }),
+        ];
+        // A plain single-threaded loop over the same pairs (squared distance and
+        // exp only), to put the kernel's figure beside what the machine does.
+        let host: Vec<f64> = x.to_dtype(DType::F64)?.flatten_all()?.to_vec1::<f64>()?;
+        let plain = move || -> Result<()> {
+            let mut acc = 0.0f64;
+            for i in 0..n {
+                let xi = &host[i * d..(i + 1) * d];
+                for j in 0..n {
+                    let xj = &host[j * d..(j + 1) * d];
+                    let r2: f64 = xi.iter().zip(xj).map(|(a, b)| (a - b) * (a - b)).sum();
+                    acc += (-r2 / h).exp();
+                }
+            }
+            std::hint::black_box(acc);
+            Ok(())
+        };
+        let (ms, repeats) = median_ms(plain)?;
+        println!(
+            "{}",
+            json!({"bench": "plain_loop_f64_dist_exp", "n": n, "d": d, "dtype": dt, "ms": (ms * 1e4).round() / 1e4, "repeats": repeats})
+        );
+        for (name, f) in cases {
+            let (ms, repeats) = median_ms(f)?;
+            let line = json!({"bench": name, "n": n, "d": d, "dtype": dt, "ms": (ms * 1e4).round() / 1e4, "repeats": repeats});
+            println!("{line}");
         }
     }
     Ok(())
