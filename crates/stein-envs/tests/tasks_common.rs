@@ -9,6 +9,8 @@ use stein_envs::tasks::{
 use stein_envs::{Action, Env, EnvError};
 
 type Maker = Box<dyn Fn() -> Box<dyn Env>>;
+/// `(index, value)` edits to a state.
+type Edits = Vec<(usize, f64)>;
 
 /// Every task env's constructor and action dimension.
 fn all() -> Vec<(Maker, usize)> {
@@ -211,5 +213,44 @@ fn typed_errors() {
         );
         // Errors leave the env usable.
         env.step(Action::Continuous(&zeros)).unwrap();
+    }
+}
+
+#[test]
+fn steps_that_overflow_are_non_finite_errors_and_change_nothing() {
+    // Extreme but finite states given to set_state, per env: (index, value).
+    let cases: Vec<(Box<dyn Env>, Edits)> = vec![
+        (
+            Box::new(DoublePendulum::new()),
+            vec![(1, f64::MAX), (3, f64::MAX)],
+        ),
+        (Box::new(Cartpole::swingup()), vec![(3, 1e200)]),
+        (
+            Box::new(TwoRouteMaze::new(MazeReward::Dense)),
+            vec![(0, 1e300), (1, -1e300)],
+        ),
+        (Box::new(Swimmer::new(RewardMode::Dense)), vec![(0, 1e39)]),
+        (Box::new(Hopper::new(RewardMode::Episodic)), vec![(0, 1e39)]),
+    ];
+    for (mut env, edits) in cases {
+        let name = env.name();
+        env.reset(Some(1)).unwrap();
+        let mut s = env.state();
+        for (i, v) in edits {
+            s[i] = v;
+        }
+        env.set_state(&s).unwrap();
+        let dim = env.action_space().flat_dim();
+        let mut obs = vec![7.0f32; env.observation_space().flat_dim()];
+        let r = env.step_into(Action::Continuous(&vec![1.0; dim]), &mut obs);
+        assert!(
+            matches!(r, Err(EnvError::NonFinite { .. })),
+            "{name}: {r:?}"
+        );
+        assert!(obs.iter().all(|&v| v == 7.0), "{name}: buffer changed");
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&env.state()), bits(&s), "{name}: state changed");
+        env.reset(Some(1)).unwrap();
+        env.step(Action::Continuous(&vec![0.5; dim])).unwrap();
     }
 }

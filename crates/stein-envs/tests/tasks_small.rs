@@ -61,6 +61,95 @@ fn double_pendulum_energy_conserved_without_torque_and_power_with_it() {
 }
 
 #[test]
+fn double_pendulum_step_matches_the_lagrangian_to_first_order() {
+    // The Box2D-style step (project the previous configuration's body
+    // velocities onto the joints' motions) must reproduce the equations of
+    // motion, centripetal and Coriolis terms included, as dt -> 0.
+    let h = 1e-6;
+    for k in 0..20 {
+        let kf = k as f64;
+        let s = [
+            kf.sin() * 3.0,
+            5.0 * (0.3 * kf).cos(),
+            kf * 0.7,
+            7.0 * (1.1 * kf).sin(),
+        ];
+        let u = 20.0 * (0.5 * kf).cos();
+        let (a1, a2) = dp::accelerations(&s, u);
+        let n = dp::integrate(&s, u, h);
+        let (d1, d2) = ((n[1] - s[1]) / h, (n[3] - s[3]) / h);
+        assert!((d1 - a1).abs() < 1e-3 * (1.0 + a1.abs()), "{d1} vs {a1}");
+        assert!((d2 - a2).abs() < 1e-3 * (1.0 + a2.abs()), "{d2} vs {a2}");
+        assert_eq!([n[0], n[2]], [s[0] + h * n[1], s[2] + h * n[3]]);
+    }
+}
+
+#[test]
+fn double_pendulum_fast_swings_stay_finite_and_lose_energy() {
+    // Evaluating the w^2 terms explicitly at dt = 0.01 gained energy here and
+    // overflowed to NaN within 300 steps; the projection only removes energy.
+    let mut s = [0.0, 30.0, 0.0, -30.0];
+    let e0 = dp::energy(&s);
+    for _ in 0..300 {
+        s = dp::integrate(&s, 0.0, dp::PHYSICS_DT);
+        assert!(s.iter().all(|v| v.is_finite()), "{s:?}");
+    }
+    assert!(dp::energy(&s) < 0.5 * e0, "{} vs {e0}", dp::energy(&s));
+    // Torque that always does positive work, and random bang-bang torque:
+    // finite, and within Box2D's rotation limit.
+    let w_max = dp::MAX_ROTATION / dp::PHYSICS_DT;
+    let mut env = DoublePendulum::new();
+    for pumping in [true, false] {
+        env.reset(Some(3)).unwrap();
+        let mut sign = 1.0f32;
+        for k in 0..20_000u32 {
+            let st = env.state();
+            sign = if pumping {
+                if st[3] >= st[1] {
+                    1.0
+                } else {
+                    -1.0
+                }
+            } else if k.wrapping_mul(2_654_435_761) >> 31 == 1 {
+                -sign
+            } else {
+                sign
+            };
+            let t = env.step(Action::Continuous(&[sign])).unwrap();
+            assert!(t.obs.iter().all(|v| v.is_finite()) && t.reward.is_finite());
+            let st = env.state();
+            assert!(st[1].abs() <= w_max && st[3].abs() <= w_max, "{st:?}");
+        }
+    }
+}
+
+#[test]
+fn double_pendulum_box2d_velocity_clamps() {
+    let h = dp::PHYSICS_DT;
+    let limit = dp::MAX_ROTATION / h;
+    // Below both limits nothing changes.
+    let w = [40.0, -90.0];
+    assert_eq!(dp::clamp_velocities([0.3, -1.0], w, h), w);
+    // Rotation: each link's rate scaled to exactly b2_maxRotation / dt.
+    let w = dp::clamp_velocities([0.0, PI], [300.0, -10.0], h);
+    assert!((w[0] - limit).abs() < 1e-9 * limit, "{w:?}");
+    // Translation: link 2's centre L w1 + lc w2 = 225 m/s (2.25 m per step)
+    // is pulled back near 2 m per step without adding kinetic energy.
+    let (q, w) = ([0.3, 0.3], [150.0, 150.0]);
+    let c = dp::clamp_velocities(q, w, h);
+    let v2 = |w: [f64; 2]| (dp::LINK_LENGTH * w[0] + 0.5 * dp::LINK_LENGTH * w[1]) * h;
+    assert!(
+        v2(c) < v2(w) && (v2(c) - dp::MAX_TRANSLATION).abs() < 0.1,
+        "{c:?}"
+    );
+    let ke = |w: [f64; 2]| dp::energy(&[q[0], w[0], q[1], w[1]]);
+    assert!(ke(c) < ke(w));
+    // Negative dt (used by the power test) clamps by |dt|.
+    let w = dp::clamp_velocities([0.0, 0.0], [1e4, 0.0], -h);
+    assert!((w[0] - limit).abs() < 1e-9 * limit, "{w:?}");
+}
+
+#[test]
 fn double_pendulum_reward_and_tip() {
     assert!(dp::reward(&[PI, 0.0, PI, 0.0]).abs() < 1e-12);
     assert!((dp::reward(&[0.0; 4]) + 4.0).abs() < 1e-12);

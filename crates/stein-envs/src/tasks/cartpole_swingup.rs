@@ -267,11 +267,18 @@ impl Env for Cartpole {
             return Err(super::needs_reset(name, self.started));
         }
         let force = FORCE_MAX * super::clip_unit(a[0]);
-        self.state = integrate(&self.state, force, DT);
-        let terminated = is_done(self.task, &self.state);
-        let reward = reward(self.task, &self.state, force);
+        let state = integrate(&self.state, force, DT);
+        let terminated = is_done(self.task, &state);
+        let reward = reward(self.task, &state, force);
+        let before = std::mem::replace(&mut self.state, state);
+        let mut out = [0.0f32; 4];
+        self.write_obs(&mut out);
+        if let Err(e) = super::check_step(name, &self.state, &out, reward) {
+            self.state = before;
+            return Err(e);
+        }
+        obs.copy_from_slice(&out);
         self.ready = !terminated;
-        self.write_obs(obs);
         Ok(StepInfo {
             reward,
             terminated,

@@ -336,7 +336,7 @@ impl Env for Hopper {
             }
             world.step();
         }
-        let prev = self.bodies;
+        let (prev, episodic) = (self.bodies, self.episodic);
         world.read_unwrapped(&prev, &mut self.bodies);
         let healthy = self.healthy();
         let dt = PHYSICS_DT * FRAME_SKIP as f64;
@@ -347,8 +347,14 @@ impl Env for Hopper {
             RewardMode::Dense => dense,
             RewardMode::Episodic => self.episodic.step(dense, terminated),
         };
+        let mut out = [0.0f32; 11];
+        self.write_obs(&mut out);
+        if let Err(e) = super::check_step(name, &self.state(), &out, reward) {
+            (self.bodies, self.episodic) = (prev, episodic);
+            return Err(e);
+        }
+        obs.copy_from_slice(&out);
         self.ready = !terminated;
-        self.write_obs(obs);
         Ok(StepInfo {
             reward,
             terminated,

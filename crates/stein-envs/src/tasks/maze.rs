@@ -275,18 +275,25 @@ impl Env for TwoRouteMaze {
             MAX_STEP * super::clip_unit(a[1]),
         ];
         let old = self.pos;
-        self.pos = move_point(old, d);
+        let pos = move_point(old, d);
+        let terminated = at_goal(pos);
+        let mut reward = if terminated { GOAL_REWARD } else { 0.0 };
+        if self.reward == MazeReward::Dense {
+            reward += goal_distance(old) - goal_distance(pos);
+        }
+        self.pos = pos;
+        let mut out = [0.0f32; 2];
+        self.write_obs(&mut out);
+        if let Err(e) = super::check_step(name, &self.pos, &out, reward) {
+            self.pos = old;
+            return Err(e);
+        }
+        obs.copy_from_slice(&out);
         let c = corridor(self.pos);
         if c != Route::None {
             self.route = c;
         }
-        let terminated = at_goal(self.pos);
-        let mut reward = if terminated { GOAL_REWARD } else { 0.0 };
-        if self.reward == MazeReward::Dense {
-            reward += goal_distance(old) - goal_distance(self.pos);
-        }
         self.ready = !terminated;
-        self.write_obs(obs);
         Ok(StepInfo {
             reward,
             terminated,

@@ -13,7 +13,12 @@
 //! * `set_state` accepts any finite state of the right length and makes the env
 //!   steppable again (it clears the "needs reset" flag);
 //! * non-finite actions are [`EnvError::NonFinite`]; out-of-range continuous
-//!   actions are clipped (each module says how).
+//!   actions are clipped (each module says how);
+//! * no env emits a non-finite observation, reward or state: a step that would
+//!   (reachable from extreme states given to `set_state`) is
+//!   [`EnvError::NonFinite`] instead;
+//! * a step that returns an error changes neither the env nor the caller's
+//!   observation buffer.
 
 pub mod cartpole_swingup;
 pub mod double_pendulum;
@@ -97,6 +102,23 @@ pub(crate) fn check_state(env: &'static str, state: &[f64], dim: usize) -> Resul
         return Err(EnvError::NonFinite { env, what: "state" });
     }
     Ok(())
+}
+
+/// Checks what a step computed before the env commits to it: the new state,
+/// the observation and the reward must all be finite (the observation in f32,
+/// so a finite f64 state too large for f32 is caught as well).
+pub(crate) fn check_step(env: &'static str, state: &[f64], obs: &[f32], reward: f64) -> Result<()> {
+    if state.iter().all(|v| v.is_finite())
+        && obs.iter().all(|v| v.is_finite())
+        && reward.is_finite()
+    {
+        Ok(())
+    } else {
+        Err(EnvError::NonFinite {
+            env,
+            what: "the state, observation or reward after the step",
+        })
+    }
 }
 
 /// The error for a step that needs a reset first.

@@ -168,10 +168,17 @@ impl Env for MultiGoal {
         }
         let a = [f64::from(a[0]), f64::from(a[1])];
         let reward = reward(self.pos, a);
-        self.pos = transition(self.pos, a);
+        let before = self.pos;
+        self.pos = transition(before, a);
+        let mut out = [0.0f32; 2];
+        self.write_obs(&mut out);
+        if let Err(e) = super::check_step(name, &self.pos, &out, reward) {
+            self.pos = before;
+            return Err(e);
+        }
+        obs.copy_from_slice(&out);
         let terminated = goal_at(self.pos).is_some();
         self.ready = !terminated;
-        self.write_obs(obs);
         Ok(StepInfo {
             reward,
             terminated,

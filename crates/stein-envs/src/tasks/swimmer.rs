@@ -304,7 +304,7 @@ impl Env for Swimmer {
             }
             world.step();
         }
-        let prev = self.bodies;
+        let (prev, episodic) = (self.bodies, self.episodic);
         world.read_unwrapped(&prev, &mut self.bodies);
         let dt = PHYSICS_DT * FRAME_SKIP as f64;
         let dense =
@@ -313,7 +313,13 @@ impl Env for Swimmer {
             RewardMode::Dense => dense,
             RewardMode::Episodic => self.episodic.step(dense, false),
         };
-        self.write_obs(obs);
+        let mut out = [0.0f32; 8];
+        self.write_obs(&mut out);
+        if let Err(e) = super::check_step(name, &self.state(), &out, reward) {
+            (self.bodies, self.episodic) = (prev, episodic);
+            return Err(e);
+        }
+        obs.copy_from_slice(&out);
         Ok(StepInfo {
             reward,
             terminated: false,
