@@ -73,7 +73,12 @@ pub trait Env: Send {
     fn step(&mut self, action: Action<'_>) -> Result<Transition> {
         let mut obs = vec![0.0; self.observation_space().flat_dim()];
         let info = self.step_into(action, &mut obs)?;
-        Ok(Transition { obs, reward: info.reward, terminated: info.terminated, truncated: info.truncated })
+        Ok(Transition {
+            obs,
+            reward: info.reward,
+            terminated: info.terminated,
+            truncated: info.truncated,
+        })
     }
 }
 

@@ -8,25 +8,50 @@ pub enum EnvError {
     UnknownEnv { name: String, known: String },
     /// A continuous action of the wrong length.
     #[error("{env}: action has {got} entries, the action space has {expected}")]
-    ActionShape { env: &'static str, expected: usize, got: usize },
+    ActionShape {
+        env: &'static str,
+        expected: usize,
+        got: usize,
+    },
     /// A discrete action given to a continuous env or the other way round.
     #[error("{env}: expected a {expected} action")]
-    ActionKind { env: &'static str, expected: &'static str },
+    ActionKind {
+        env: &'static str,
+        expected: &'static str,
+    },
     /// An action outside the action space where the env does not clip.
     #[error("{env}: action {action} is outside the action space {space}")]
-    InvalidAction { env: &'static str, action: String, space: String },
+    InvalidAction {
+        env: &'static str,
+        action: String,
+        space: String,
+    },
     /// A non-finite number in an action or a state given by the caller.
     #[error("{env}: non-finite value in {what}")]
-    NonFinite { env: &'static str, what: &'static str },
+    NonFinite {
+        env: &'static str,
+        what: &'static str,
+    },
     /// `set_state` with the wrong number of entries.
     #[error("{env}: state has {got} entries, expected {expected}")]
-    StateShape { env: &'static str, expected: usize, got: usize },
+    StateShape {
+        env: &'static str,
+        expected: usize,
+        got: usize,
+    },
     /// `step` before the first `reset`, or after an episode ended without a reset.
     #[error("{env}: {what}; call reset first")]
-    NeedsReset { env: &'static str, what: &'static str },
+    NeedsReset {
+        env: &'static str,
+        what: &'static str,
+    },
     /// An output buffer of the wrong length.
     #[error("{what}: buffer has length {got}, expected {expected}")]
-    BufferShape { what: &'static str, expected: usize, got: usize },
+    BufferShape {
+        what: &'static str,
+        expected: usize,
+        got: usize,
+    },
     /// A constructor or wrapper parameter out of its range.
     #[error("invalid parameter {name}: {reason}")]
     InvalidParam { name: &'static str, reason: String },

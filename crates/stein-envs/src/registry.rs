@@ -6,14 +6,16 @@
 
 use crate::classic::{Acrobot, CartPole, MountainCarContinuous, Pendulum};
 use crate::env::Env;
+use crate::error::{EnvError, Result};
 use crate::tasks::cartpole_swingup::CARTPOLE_HORIZON;
 use crate::tasks::double_pendulum::DOUBLE_PENDULUM_HORIZON;
 use crate::tasks::hopper::HOPPER_HORIZON;
 use crate::tasks::maze::MAZE_HORIZON;
 use crate::tasks::multigoal::MULTIGOAL_HORIZON;
 use crate::tasks::swimmer::SWIMMER_HORIZON;
-use crate::tasks::{Cartpole, DoublePendulum, Hopper, MazeReward, MultiGoal, Swimmer, TwoRouteMaze};
-use crate::error::{EnvError, Result};
+use crate::tasks::{
+    Cartpole, DoublePendulum, Hopper, MazeReward, MultiGoal, Swimmer, TwoRouteMaze,
+};
 use crate::wrappers::TimeLimit;
 
 /// Builds a raw env.
@@ -70,9 +72,11 @@ pub static REGISTRY: &[EnvSpec] = &[
     EnvSpec::new("RllabCartpole-v0", Some(CARTPOLE_HORIZON), || {
         Box::new(Cartpole::balance())
     }),
-    EnvSpec::new("RllabDoublePendulum-v0", Some(DOUBLE_PENDULUM_HORIZON), || {
-        Box::new(DoublePendulum::new())
-    }),
+    EnvSpec::new(
+        "RllabDoublePendulum-v0",
+        Some(DOUBLE_PENDULUM_HORIZON),
+        || Box::new(DoublePendulum::new()),
+    ),
     EnvSpec::new("MultiGoal-v0", Some(MULTIGOAL_HORIZON), || {
         Box::new(MultiGoal::new())
     }),
@@ -82,11 +86,15 @@ pub static REGISTRY: &[EnvSpec] = &[
     EnvSpec::new("TwoRouteMazeDense-v0", Some(MAZE_HORIZON), || {
         Box::new(TwoRouteMaze::new(MazeReward::Dense))
     }),
-    EnvSpec::new("Swimmer2d-v0", Some(SWIMMER_HORIZON), || Box::new(Swimmer::dense())),
+    EnvSpec::new("Swimmer2d-v0", Some(SWIMMER_HORIZON), || {
+        Box::new(Swimmer::dense())
+    }),
     EnvSpec::new("Swimmer2dEpisodic-v0", Some(SWIMMER_HORIZON), || {
         Box::new(Swimmer::episodic())
     }),
-    EnvSpec::new("Hopper2d-v0", Some(HOPPER_HORIZON), || Box::new(Hopper::dense())),
+    EnvSpec::new("Hopper2d-v0", Some(HOPPER_HORIZON), || {
+        Box::new(Hopper::dense())
+    }),
     EnvSpec::new("Hopper2dEpisodic-v0", Some(HOPPER_HORIZON), || {
         Box::new(Hopper::episodic())
     }),

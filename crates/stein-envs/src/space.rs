@@ -20,7 +20,10 @@ impl Space {
 
     /// A box space with the same bounds in every one of `dim` entries.
     pub fn uniform_box(dim: usize, low: f32, high: f32) -> Self {
-        Space::Box { low: vec![low; dim], high: vec![high; dim] }
+        Space::Box {
+            low: vec![low; dim],
+            high: vec![high; dim],
+        }
     }
 
     /// Number of f32 entries an element of this space occupies in a flat buffer
@@ -38,7 +41,9 @@ impl Space {
         match self {
             Space::Box { low, high } => {
                 x.len() == low.len()
-                    && x.iter().zip(low.iter().zip(high)).all(|(v, (lo, hi))| v >= lo && v <= hi)
+                    && x.iter()
+                        .zip(low.iter().zip(high))
+                        .all(|(v, (lo, hi))| v >= lo && v <= hi)
             }
             Space::Discrete(n) => {
                 x.len() == 1 && x[0] >= 0.0 && x[0].fract() == 0.0 && (x[0] as usize) < *n

@@ -30,6 +30,10 @@ pub struct KernelMatrices {
     pub repulsion: Tensor,
     /// The bandwidth `h` used, one per batch element.
     pub bandwidth: Vec<f64>,
+    /// Mean kernel value per batch element: over the off-diagonal entries for the
+    /// self form (near 1: particles collapsed; near 0: far apart), over all entries
+    /// for the cross form.
+    pub mean_value: Vec<f64>,
 }
 
 /// A kernel between particles, evaluated on candle tensors of shape `[n, d]` or
@@ -74,6 +78,19 @@ pub trait RadialProfile: Send + Sync {
     fn value_and_slope<T: Real>(&self, u: T) -> (T, T);
     /// `(f(u), f'(u), f''(u))` in f64, for the Stein kernel.
     fn derivatives(&self, u: f64) -> (f64, f64, f64);
+    /// Maps a row of `u` values to `f(u)` in place, writing `-f'(u)` into `slope`
+    /// (which is empty when `SLOPE_IS_VALUE`).
+    fn fill_row<T: Real>(&self, row: &mut [T], slope: &mut [T]) {
+        if slope.is_empty() {
+            row.iter_mut().for_each(|v| *v = self.value_and_slope(*v).0);
+        } else {
+            for (v, s) in row.iter_mut().zip(slope.iter_mut()) {
+                let (f, w) = self.value_and_slope(*v);
+                *v = f;
+                *s = w;
+            }
+        }
+    }
 }
 
 /// The Gaussian (RBF) kernel `k(x, y) = exp(-||x - y||^2 / h)`.
@@ -104,6 +121,9 @@ impl RadialProfile for Rbf {
     fn derivatives(&self, u: f64) -> (f64, f64, f64) {
         let e = (-u).exp();
         (e, -e, e)
+    }
+    fn fill_row<T: Real>(&self, row: &mut [T], _slope: &mut [T]) {
+        T::neg_exp_in_place(row);
     }
 }
 
@@ -207,12 +227,13 @@ fn sq_dist<T: Real>(a: &[T], b: &[T]) -> T {
     s
 }
 
-/// One batch element's Gram matrix, slope matrix (or none for RBF), row sums of
-/// the slopes, and bandwidth.
+/// One batch element's Gram matrix, slope matrix (empty for RBF), row sums of
+/// the slopes, mean kernel value, and bandwidth.
 struct Block<T> {
     gram: Vec<T>,
-    slope: Option<Vec<T>>,
+    slope: Vec<T>,
     slope_rowsum: Vec<T>,
+    mean_value: f64,
     h: f64,
 }
 
@@ -228,11 +249,21 @@ fn radial_block<T: Real, P: RadialProfile>(
 ) -> Result<Block<T>> {
     let (m, n) = (x.len() / d, y.len() / d);
     let parallel = n * m * d >= PARALLEL_WORK;
+    // x transposed ([d][m]) so that the inner loop runs over j and vectorises.
+    let mut xt = vec![T::zero(); m * d];
+    for j in 0..m {
+        for a in 0..d {
+            xt[a * m + j] = x[j * d + a];
+        }
+    }
     let mut sq = vec![T::zero(); n * m];
     for_each_row(&mut sq, m, parallel, |i, row| {
-        let yi = &y[i * d..(i + 1) * d];
-        for (j, v) in row.iter_mut().enumerate() {
-            *v = sq_dist(yi, &x[j * d..(j + 1) * d]);
+        for a in 0..d {
+            let yia = y[i * d + a];
+            for (v, &xa) in row.iter_mut().zip(&xt[a * m..(a + 1) * m]) {
+                let t = yia - xa;
+                *v += t * t;
+            }
         }
     });
     let h = match p.bandwidth() {
@@ -248,43 +279,53 @@ fn radial_block<T: Real, P: RadialProfile>(
     };
     let inv_h = T::from_f64(1.0 / h);
     let mut slope = if P::SLOPE_IS_VALUE {
-        None
+        Vec::new()
     } else {
-        Some(vec![T::zero(); n * m])
+        vec![T::zero(); n * m]
     };
     // `sq` becomes the Gram matrix in place.
-    match slope.as_mut() {
-        None => for_each_row(&mut sq, m, parallel, |_, row| {
-            for v in row.iter_mut() {
-                *v = p.value_and_slope(*v * inv_h).0;
-            }
-        }),
-        Some(slope) => {
-            let mut pairs: Vec<(&mut [T], &mut [T])> =
-                sq.chunks_mut(m).zip(slope.chunks_mut(m)).collect();
-            let fill = |(g, s): &mut (&mut [T], &mut [T])| {
-                for (gv, sv) in g.iter_mut().zip(s.iter_mut()) {
-                    let (f, w) = p.value_and_slope(*gv * inv_h);
-                    *gv = f;
-                    *sv = w;
-                }
-            };
-            if parallel {
-                pairs.par_iter_mut().for_each(fill);
-            } else {
-                pairs.iter_mut().for_each(fill);
-            }
+    let fill = |(g, s): (&mut [T], &mut [T])| {
+        g.iter_mut().for_each(|v| *v *= inv_h);
+        p.fill_row(g, s);
+    };
+    if slope.is_empty() {
+        let rows = sq.chunks_mut(m).map(|g| (g, &mut [][..]));
+        if parallel {
+            rows.collect::<Vec<_>>().into_par_iter().for_each(fill);
+        } else {
+            rows.for_each(fill);
+        }
+    } else {
+        let rows = sq.chunks_mut(m).zip(slope.chunks_mut(m));
+        if parallel {
+            rows.collect::<Vec<_>>().into_par_iter().for_each(fill);
+        } else {
+            rows.for_each(fill);
         }
     }
-    let slope_rows = slope.as_deref().unwrap_or(&sq);
-    let slope_rowsum = slope_rows
-        .chunks(m)
-        .map(|r| r.iter().fold(T::zero(), |a, &b| a + b))
-        .collect();
+    let rowsum = |v: &[T]| -> Vec<T> {
+        v.chunks(m)
+            .map(|r| r.iter().fold(T::zero(), |a, &b| a + b))
+            .collect()
+    };
+    let gram_rowsum = rowsum(&sq);
+    let total: f64 = gram_rowsum.iter().map(|v| v.to_f64()).sum();
+    let mean_value = if self_form && n > 1 {
+        let diag: f64 = (0..n).map(|i| sq[i * n + i].to_f64()).sum();
+        (total - diag) / (n * (n - 1)) as f64
+    } else {
+        total / (n * m) as f64
+    };
+    let slope_rowsum = if P::SLOPE_IS_VALUE {
+        gram_rowsum
+    } else {
+        rowsum(&slope)
+    };
     Ok(Block {
         gram: sq,
         slope,
         slope_rowsum,
+        mean_value,
         h,
     })
 }
@@ -302,14 +343,19 @@ fn radial_matrices<T: Real, P: RadialProfile>(
     let mut slope = Vec::with_capacity(if P::SLOPE_IS_VALUE { 0 } else { b * n * m });
     let mut rowsum = Vec::with_capacity(b * n);
     let mut bandwidth = Vec::with_capacity(b);
+    let mut mean_value = Vec::with_capacity(b);
     for k in 0..b {
         let blk = radial_block(p, fixed.block(k), updated.block(k), d, self_form)?;
-        gram.extend_from_slice(&blk.gram);
-        if let Some(s) = &blk.slope {
-            slope.extend_from_slice(s);
+        if b == 1 {
+            gram = blk.gram;
+            slope = blk.slope;
+        } else {
+            gram.extend_from_slice(&blk.gram);
+            slope.extend_from_slice(&blk.slope);
         }
         rowsum.extend_from_slice(&blk.slope_rowsum);
         bandwidth.push(blk.h);
+        mean_value.push(blk.mean_value);
     }
     let batched = updated.batched;
     let gram = to_tensor(gram, b, n, m, batched, device)?;
@@ -332,6 +378,7 @@ fn radial_matrices<T: Real, P: RadialProfile>(
         gram,
         repulsion,
         bandwidth,
+        mean_value,
     })
 }
 

@@ -5,9 +5,47 @@ use crate::error::{KernelError, Result};
 use candle_core::{DType, Device, Tensor, WithDType};
 
 /// The float types the kernels compute in.
-pub trait Real: WithDType + num_like::Float {}
-impl Real for f32 {}
-impl Real for f64 {}
+pub trait Real: WithDType + num_like::Float {
+    /// `v <- exp(-v)` over a slice of non-negative values.
+    fn neg_exp_in_place(v: &mut [Self]);
+}
+
+impl Real for f64 {
+    fn neg_exp_in_place(v: &mut [Self]) {
+        v.iter_mut().for_each(|x| *x = (-*x).exp());
+    }
+}
+
+impl Real for f32 {
+    /// A branch-free `exp` (Cody-Waite reduction, degree-6 polynomial, about 2 ulp)
+    /// that the compiler vectorises; libm's `expf` is a call per element.
+    fn neg_exp_in_place(v: &mut [Self]) {
+        v.iter_mut().for_each(|x| *x = exp_f32(-*x));
+    }
+}
+
+/// `exp(x)` for f32, flushing to 0 below `-87.3` (where `exp` underflows anyway).
+#[inline(always)]
+pub fn exp_f32(x: f32) -> f32 {
+    const LOG2E: f32 = std::f32::consts::LOG2_E;
+    const LN2_HI: f32 = 0.693_145_75;
+    const LN2_LO: f32 = 1.428_606_8e-6;
+    let underflow = x < -87.3;
+    let x = x.clamp(-87.3, 88.0);
+    let k = (x * LOG2E).round();
+    let r = (x - k * LN2_HI) - k * LN2_LO;
+    // exp(r) on |r| <= ln2 / 2 by its Taylor polynomial (Horner).
+    let p = 1.0
+        + r * (1.0
+            + r * (0.5
+                + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
+    let scale = f32::from_bits(((k as i32 + 127) as u32) << 23);
+    if underflow {
+        0.0
+    } else {
+        p * scale
+    }
+}
 
 /// The few transcendental functions the kernels need, for f32 and f64.
 pub mod num_like {
@@ -117,5 +155,30 @@ pub fn check_dtype(dtype: DType, what: &'static str) -> Result<()> {
     match dtype {
         DType::F32 | DType::F64 => Ok(()),
         dtype => Err(KernelError::DType { what, dtype }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::exp_f32;
+
+    #[test]
+    fn fast_exp_matches_libm_within_a_few_ulp() {
+        let mut worst = 0.0f64;
+        let mut x = -90.0f32;
+        while x <= 0.0 {
+            let (got, want) = (exp_f32(x) as f64, (x as f64).exp());
+            if want > 1e-37 {
+                worst = worst.max(((got - want) / want).abs());
+            } else {
+                assert!(got <= 2e-37, "exp({x}) = {got}");
+            }
+            x += 0.001_3;
+        }
+        assert!(
+            worst < 4.0 * f32::EPSILON as f64,
+            "worst relative error {worst}"
+        );
+        assert_eq!(exp_f32(0.0), 1.0);
     }
 }

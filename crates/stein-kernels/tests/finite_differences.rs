@@ -44,20 +44,23 @@ fn stein_fd(k: &dyn SteinKernel, x: &[f64], y: &[f64], sx: &[f64], sy: &[f64], h
             })
             .collect()
     };
-    let eps = 1e-4 * h.sqrt();
-    let mut trace = 0.0;
-    for a in 0..d {
+    // Mixed second differences, Richardson-extrapolated (error O(eps^4)).
+    let mixed = |a: usize, eps: f64| {
         let shift = |v: &[f64], s: f64| {
             let mut w = v.to_vec();
             w[a] += s;
             w
         };
-        trace += (k.value(&shift(x, eps), &shift(y, eps), h)
+        (k.value(&shift(x, eps), &shift(y, eps), h)
             - k.value(&shift(x, eps), &shift(y, -eps), h)
             - k.value(&shift(x, -eps), &shift(y, eps), h)
             + k.value(&shift(x, -eps), &shift(y, -eps), h))
-            / (4.0 * eps * eps);
-    }
+            / (4.0 * eps * eps)
+    };
+    let eps = 1e-3 * h.sqrt();
+    let trace: f64 = (0..d)
+        .map(|a| (4.0 * mixed(a, eps / 2.0) - mixed(a, eps)) / 3.0)
+        .sum();
     let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(p, q)| p * q).sum::<f64>();
     k.value(x, y, h) * dot(sx, sy) + dot(sx, &gy) + dot(sy, &gx) + trace
 }
@@ -90,7 +93,12 @@ fn points() -> impl Strategy<Value = (usize, usize, Vec<f64>, Vec<f64>, f64)> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(48))]
+    // A fixed seed: the same cases on every run.
+    #![proptest_config(ProptestConfig {
+        cases: 48,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(20261212),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn gram_and_repulsion_match_finite_differences((n, d, x, _s, h) in points()) {

@@ -60,7 +60,7 @@ fn combine(
     driving_weight: f64,
     terms: Terms,
 ) -> Result<Direction> {
-    let mean_kernel = mean_off_diagonal(&km.gram)?;
+    let mean_kernel = km.mean_value.first().copied().unwrap_or(0.0);
     let mut phi = km.repulsion.zeros_like()?;
     if terms.driving {
         phi = (phi + km.gram.matmul(source_scores)?.affine(driving_weight, 0.0)?)?;
@@ -74,33 +74,6 @@ fn combine(
         bandwidth: km.bandwidth,
         mean_kernel,
     })
-}
-
-fn mean_off_diagonal(gram: &Tensor) -> Result<f64> {
-    let g = if gram.rank() == 3 {
-        gram.get(0)?
-    } else {
-        gram.clone()
-    };
-    let (n, m) = g.dims2()?;
-    let total = g
-        .to_dtype(candle_core::DType::F64)?
-        .sum_all()?
-        .to_scalar::<f64>()?;
-    if n == m && n > 1 {
-        // The diagonal of a self Gram matrix is k(x, x) = f(0) for radial kernels.
-        let diag: f64 = (0..n)
-            .map(|i| {
-                g.get(i)?
-                    .get(i)?
-                    .to_dtype(candle_core::DType::F64)?
-                    .to_scalar::<f64>()
-            })
-            .sum::<candle_core::Result<f64>>()?;
-        Ok((total - diag) / (n * (n - 1)) as f64)
-    } else {
-        Ok(total / (n * m) as f64)
-    }
 }
 
 /// The SVGD direction of particles `x` (`[n, d]` or `[b, n, d]`) with their scores.

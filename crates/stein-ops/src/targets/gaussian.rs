@@ -63,8 +63,8 @@ fn spd_inverse(l: &[Vec<f64>]) -> Vec<Vec<f64>> {
             let s: f64 = (i + 1..d).map(|k| l[k][i] * x[k]).sum();
             x[i] = (y[i] - s) / l[i][i];
         }
-        for r in 0..d {
-            inv[r][c] = x[r];
+        for (row, xr) in inv.iter_mut().zip(&x) {
+            row[c] = *xr;
         }
     }
     inv
@@ -283,10 +283,10 @@ impl GaussianMixture {
         let mut out = Vec::with_capacity(pts.len() * d);
         for p in &pts {
             let r = self.responsibilities(p);
-            for a in 0..d {
+            for (a, pa) in p.iter().enumerate() {
                 out.push(
                     (0..self.components())
-                        .map(|k| r[k] * (self.means[k][a] - p[a]) / self.stds[k][a].powi(2))
+                        .map(|k| r[k] * (self.means[k][a] - pa) / self.stds[k][a].powi(2))
                         .sum::<f64>(),
                 );
             }
