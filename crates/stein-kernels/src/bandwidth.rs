@@ -103,10 +103,9 @@ impl Bandwidth {
         }
     }
 
-    /// The bandwidth for `n` particles among themselves, given the squared
-    /// distances of the strict upper triangle (`n (n - 1) / 2` values, row-major).
-    /// The buffer is reordered.
-    pub fn from_self_distances<T: Real>(&self, n: usize, upper: &mut [T]) -> Result<f64> {
+    /// The bandwidth for `n` particles among themselves, given their `n x n`
+    /// matrix of squared distances (row-major; only the strict upper triangle is read).
+    pub fn from_self_distances<T: Real>(&self, n: usize, sq: &[T]) -> Result<f64> {
         self.validate()?;
         let m = match *self {
             Bandwidth::Fixed(h) => return Ok(h),
@@ -115,7 +114,14 @@ impl Bandwidth {
         if n < 2 {
             return Err(KernelError::TooFewParticles { n, needed: 2 });
         }
-        debug_assert_eq!(upper.len(), n * (n - 1) / 2);
+        if sq.len() != n * n {
+            return Err(KernelError::Shape {
+                what: "squared distances",
+                expected: format!("{n} x {n}"),
+                got: vec![sq.len()],
+            });
+        }
+        let upper = || (0..n).flat_map(move |i| sq[i * n + i + 1..(i + 1) * n].iter().copied());
         // Sorted, the full matrix is n zeros then every off-diagonal value twice;
         // the off-diagonal entries alone are every value twice. Map each wanted rank
         // of that multiset to a rank among the upper-triangle values.
@@ -123,20 +129,19 @@ impl Bandwidth {
             MedianPairs::Full => (n * n, n),
             MedianPairs::OffDiagonal => (n * (n - 1), 0),
         };
-        let rank_value = |r: usize, upper: &mut [T]| -> f64 {
+        let med = median_by_rank(count, |r| {
             if r < zeros {
                 0.0
             } else {
                 select(upper, (r - zeros) / 2)
             }
-        };
-        let med = median_by_rank(count, |r| rank_value(r, upper));
+        });
         finish(m, med, n)
     }
 
     /// The bandwidth for the cross form, from the `n * m` squared distances between
-    /// the updated and the `m` fixed particles (reordered).
-    pub fn from_cross_distances<T: Real>(&self, n_fixed: usize, all: &mut [T]) -> Result<f64> {
+    /// the updated and the `m` fixed particles.
+    pub fn from_cross_distances<T: Real>(&self, n_fixed: usize, all: &[T]) -> Result<f64> {
         self.validate()?;
         let m = match *self {
             Bandwidth::Fixed(h) => return Ok(h),
@@ -149,7 +154,7 @@ impl Bandwidth {
             });
         }
         let count = all.len();
-        let med = median_by_rank(count, |r| select(all, r));
+        let med = median_by_rank(count, |r| select(|| all.iter().copied(), r));
         finish(m, med, n_fixed)
     }
 }
@@ -192,13 +197,27 @@ fn median_by_rank(count: usize, mut value_at: impl FnMut(usize) -> f64) -> f64 {
     }
 }
 
-/// The `k`-th smallest value (0-based) by selection (expected linear time;
-/// no full sort). Inputs are finite, so the comparison is total.
-fn select<T: Real>(values: &mut [T], k: usize) -> f64 {
-    let (_, kth, _) = values.select_nth_unstable_by(k, |a, b| {
-        a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal)
-    });
-    kth.to_f64()
+/// The `k`-th smallest (0-based) of non-negative finite values, by selection:
+/// a histogram of the leading bits of the values' f64 bit patterns (monotone for
+/// non-negative floats) finds the bucket holding rank `k`, and only that bucket's
+/// values are gathered and partially ordered (`select_nth_unstable`). Two linear
+/// passes; no sort of all `n^2` values.
+fn select<T: Real, I: Iterator<Item = T>>(values: impl Fn() -> I, k: usize) -> f64 {
+    const BITS: u32 = 16;
+    let bucket = |v: T| (v.to_f64().to_bits() >> (64 - BITS)) as usize;
+    let mut hist = vec![0usize; 1 << BITS];
+    values().for_each(|v| hist[bucket(v)] += 1);
+    let (mut below, mut b) = (0usize, 0usize);
+    while below + hist[b] <= k {
+        below += hist[b];
+        b += 1;
+    }
+    let mut gathered: Vec<f64> = values()
+        .filter(|&v| bucket(v) == b)
+        .map(|v| v.to_f64())
+        .collect();
+    let (_, kth, _) = gathered.select_nth_unstable_by(k - below, f64::total_cmp);
+    *kth
 }
 
 #[cfg(test)]
@@ -245,12 +264,11 @@ mod tests {
     fn median_variants_match_sorting_the_matrix() {
         for n in [2, 3, 4, 7, 10, 33] {
             let (full, upper, off) = distances(n, n as u64);
-            let med_full = numpy_median(full);
+            assert_eq!(upper.len(), n * (n - 1) / 2);
+            let med_full = numpy_median(full.clone());
             let med_off = numpy_median(off);
             let ln1 = ((n + 1) as f64).ln();
-            let h = Bandwidth::median()
-                .from_self_distances(n, &mut upper.clone())
-                .unwrap();
+            let h = Bandwidth::median().from_self_distances(n, &full).unwrap();
             assert!((h - med_full / ln1).abs() <= 1e-12 * (1.0 + h), "n={n}");
             let bw = Bandwidth::Median(MedianHeuristic {
                 pairs: MedianPairs::OffDiagonal,
@@ -258,7 +276,7 @@ mod tests {
                 scale: 0.5,
                 floor: 0.0,
             });
-            let h = bw.from_self_distances(n, &mut upper.clone()).unwrap();
+            let h = bw.from_self_distances(n, &full).unwrap();
             let want = 0.5 * med_off / (n as f64).ln();
             assert!((h - want).abs() <= 1e-12 * (1.0 + h), "n={n}");
         }
@@ -271,21 +289,21 @@ mod tests {
             Err(KernelError::NonPositiveBandwidth { .. })
         ));
         assert!(Bandwidth::fixed(f64::NAN).is_err());
-        let mut one: Vec<f64> = vec![];
+        let one: Vec<f64> = vec![0.0];
         assert!(matches!(
-            Bandwidth::median().from_self_distances(1, &mut one),
+            Bandwidth::median().from_self_distances(1, &one),
             Err(KernelError::TooFewParticles { n: 1, .. })
         ));
         // Coincident particles give a zero median: an error unless floored.
-        let mut zeros = vec![0.0f64; 3];
+        let zeros = vec![0.0f64; 9];
         assert!(matches!(
-            Bandwidth::median().from_self_distances(3, &mut zeros),
+            Bandwidth::median().from_self_distances(3, &zeros),
             Err(KernelError::NonPositiveBandwidth { .. })
         ));
         let floored = Bandwidth::Median(MedianHeuristic {
             floor: 1e-3,
             ..Default::default()
         });
-        assert_eq!(floored.from_self_distances(3, &mut zeros).unwrap(), 1e-3);
+        assert_eq!(floored.from_self_distances(3, &zeros).unwrap(), 1e-3);
     }
 }

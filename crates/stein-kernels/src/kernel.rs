@@ -268,14 +268,8 @@ fn radial_block<T: Real, P: RadialProfile>(
     });
     let h = match p.bandwidth() {
         Bandwidth::Fixed(h) => p.bandwidth().validate().map(|_| *h)?,
-        bw if self_form => {
-            let mut upper = Vec::with_capacity(n * n.saturating_sub(1) / 2);
-            for i in 0..n {
-                upper.extend_from_slice(&sq[i * n + i + 1..(i + 1) * n]);
-            }
-            bw.from_self_distances(n, &mut upper)?
-        }
-        bw => bw.from_cross_distances(m, &mut sq.clone())?,
+        bw if self_form => bw.from_self_distances(n, &sq)?,
+        bw => bw.from_cross_distances(m, &sq)?,
     };
     let inv_h = T::from_f64(1.0 / h);
     let mut slope = if P::SLOPE_IS_VALUE {
@@ -455,13 +449,13 @@ impl<P: RadialProfile> SteinKernel for P {
         let mut hs = Vec::with_capacity(b);
         for k in 0..b {
             let (xb, sb) = (xs.block(k), ss.block(k));
-            let mut upper = Vec::with_capacity(n * n.saturating_sub(1) / 2);
+            let mut sq = vec![0.0; n * n];
             for i in 0..n {
-                for j in i + 1..n {
-                    upper.push(sq_dist(&xb[i * d..(i + 1) * d], &xb[j * d..(j + 1) * d]));
+                for j in 0..n {
+                    sq[i * n + j] = sq_dist(&xb[i * d..(i + 1) * d], &xb[j * d..(j + 1) * d]);
                 }
             }
-            let h = self.bandwidth().from_self_distances(n, &mut upper)?;
+            let h = self.bandwidth().from_self_distances(n, &sq)?;
             let mut block = vec![0.0; n * n];
             let parallel = n * n * d >= PARALLEL_WORK;
             for_each_row(&mut block, n, parallel, |i, row| {

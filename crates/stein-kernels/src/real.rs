@@ -32,14 +32,20 @@ pub fn exp_f32(x: f32) -> f32 {
     const LN2_LO: f32 = 1.428_606_8e-6;
     let underflow = x < -87.3;
     let x = x.clamp(-87.3, 88.0);
-    let k = (x * LOG2E).round();
+    // Round to nearest by adding 1.5 * 2^23: the integer then sits in the low
+    // mantissa bits, read without a float-to-int conversion. (`f32::round` is a
+    // libm call on baseline x86_64 and a saturating `as i32` blocks vectorising.)
+    const ROUND: f32 = 12_582_912.0;
+    let shifted = x * LOG2E + ROUND;
+    let k = shifted - ROUND;
+    let ki = shifted.to_bits() as i32 - ROUND.to_bits() as i32;
     let r = (x - k * LN2_HI) - k * LN2_LO;
     // exp(r) on |r| <= ln2 / 2 by its Taylor polynomial (Horner).
     let p = 1.0
         + r * (1.0
             + r * (0.5
                 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
-    let scale = f32::from_bits(((k as i32 + 127) as u32) << 23);
+    let scale = f32::from_bits(((ki + 127) as u32) << 23);
     if underflow {
         0.0
     } else {
