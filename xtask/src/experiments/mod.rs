@@ -6,6 +6,7 @@
 //! write `experiments/<family>.rs` with a `pub fn experiments() -> Vec<Experiment>`
 //! and append it in [`registry`].
 
+pub mod bayes;
 pub mod svgd;
 
 use crate::error::Result;
@@ -29,6 +30,7 @@ pub struct Experiment {
 pub fn registry() -> Vec<Experiment> {
     let mut all = Vec::new();
     all.extend(svgd::experiments());
+    all.extend(bayes::experiments());
     all
 }
 
