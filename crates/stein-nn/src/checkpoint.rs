@@ -1,0 +1,130 @@
+//! Checkpoints of ensembles (any network is one) and their optimizers as
+//! safetensors files.
+//!
+//! Entries: `{name}.params` `[n, P]` for an ensemble; `{name}.m`, `{name}.v` and
+//! `{name}.t` (the step count, f64 `[1]`) for an Adam. Files are written
+//! atomically (a temporary file, then a rename). Restoring into an object of
+//! another shape is [`NnError::CheckpointShape`], never a panic.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use candle_core::{DType, Device, Tensor};
+
+use crate::ensemble::Ensemble;
+use crate::error::{NnError, Result};
+use crate::optim::Adam;
+
+/// A set of named tensors to save or restored from a file.
+#[derive(Debug, Clone, Default)]
+pub struct Checkpoint {
+    tensors: HashMap<String, Tensor>,
+    source: String,
+}
+
+impl Checkpoint {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Adds an ensemble's parameters as `{name}.params`.
+    pub fn add_ensemble(&mut self, name: &str, e: &Ensemble) -> &mut Self {
+        self.tensors
+            .insert(format!("{name}.params"), e.params().detach());
+        self
+    }
+
+    /// Adds an Adam's state as `{name}.m`, `{name}.v`, `{name}.t`.
+    pub fn add_adam(&mut self, name: &str, adam: &Adam) -> Result<&mut Self> {
+        self.tensors.insert(format!("{name}.m"), adam.m().clone());
+        self.tensors.insert(format!("{name}.v"), adam.v().clone());
+        let t = Tensor::new(&[adam.step_count() as f64], adam.m().device())?;
+        self.tensors.insert(format!("{name}.t"), t);
+        Ok(self)
+    }
+
+    /// Adds any tensor.
+    pub fn add_tensor(&mut self, name: &str, t: &Tensor) -> &mut Self {
+        self.tensors.insert(name.to_string(), t.detach());
+        self
+    }
+
+    /// Names of the entries, sorted.
+    pub fn names(&self) -> Vec<&str> {
+        let mut v: Vec<&str> = self.tensors.keys().map(String::as_str).collect();
+        v.sort_unstable();
+        v
+    }
+
+    /// Writes the file atomically.
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
+        let path = path.as_ref();
+        let io = |source| NnError::Io {
+            path: path.display().to_string(),
+            source,
+        };
+        let mut tmp = path.as_os_str().to_owned();
+        tmp.push(".tmp");
+        let tmp = std::path::PathBuf::from(tmp);
+        candle_core::safetensors::save(&self.tensors, &tmp)?;
+        std::fs::rename(&tmp, path).map_err(io)
+    }
+
+    /// Reads a file.
+    pub fn load(path: impl AsRef<Path>, device: &Device) -> Result<Self> {
+        let path = path.as_ref();
+        let bytes = std::fs::read(path).map_err(|source| NnError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Ok(Self {
+            tensors: candle_core::safetensors::load_buffer(&bytes, device)?,
+            source: path.display().to_string(),
+        })
+    }
+
+    /// The entry `name`.
+    pub fn tensor(&self, name: &str) -> Result<&Tensor> {
+        self.tensors
+            .get(name)
+            .ok_or_else(|| NnError::CheckpointMissing {
+                path: self.source.clone(),
+                name: name.into(),
+            })
+    }
+
+    /// The entry `name`, checked to have shape `expected`.
+    pub fn tensor_shaped(&self, name: &str, expected: &[usize]) -> Result<&Tensor> {
+        let t = self.tensor(name)?;
+        if t.dims() != expected {
+            return Err(NnError::CheckpointShape {
+                path: self.source.clone(),
+                name: name.into(),
+                expected: expected.to_vec(),
+                got: t.dims().to_vec(),
+            });
+        }
+        Ok(t)
+    }
+
+    /// Loads `{name}.params` into `e` (same `[n, P]`).
+    pub fn restore_ensemble(&self, name: &str, e: &Ensemble) -> Result<()> {
+        let t = self.tensor_shaped(&format!("{name}.params"), &[e.n(), e.num_params()])?;
+        e.set_params(&t.to_dtype(e.params().dtype())?)
+    }
+
+    /// Loads `{name}.m/v/t` into `adam` (moments of its variable's shape).
+    pub fn restore_adam(&self, name: &str, adam: &mut Adam) -> Result<()> {
+        let dims = adam.m().dims().to_vec();
+        let m = self.tensor_shaped(&format!("{name}.m"), &dims)?.clone();
+        let v = self.tensor_shaped(&format!("{name}.v"), &dims)?.clone();
+        let t = self.tensor_shaped(&format!("{name}.t"), &[1])?;
+        let t = t.to_dtype(DType::F64)?.to_vec1::<f64>()?[0];
+        if !(t.is_finite() && t >= 0.0) {
+            return Err(NnError::NonFinite {
+                context: format!("checkpoint {}: {name}.t = {t}", self.source),
+            });
+        }
+        adam.set_state(m, v, t as u64)
+    }
+}

@@ -1,0 +1,274 @@
+//! Particle ensembles: `n` MLPs of one architecture as one `[n, P]` parameter
+//! tensor.
+//!
+//! Every layer's weights are `narrow`/`reshape` views of the flat rows, and the
+//! forward pass is a batched matmul over the particle dimension, so the backward
+//! of any loss summed over particles gives every particle's gradient as a row of
+//! the `[n, P]` gradient. A single network is an ensemble with `n = 1`.
+
+use candle_core::{DType, Device, Tensor, Var, D};
+use rand::Rng;
+
+use crate::error::{NnError, Result};
+use crate::mlp::{Layout, MlpSpec};
+
+/// `n` networks of one architecture (see the module docs).
+#[derive(Debug, Clone)]
+pub struct Ensemble {
+    spec: MlpSpec,
+    layout: Layout,
+    n: usize,
+    params: Var,
+}
+
+impl Ensemble {
+    /// `n` networks, particle after particle drawn from `rng` as the spec's
+    /// initialisation says.
+    pub fn new<R: Rng + ?Sized>(
+        spec: MlpSpec,
+        n: usize,
+        rng: &mut R,
+        device: &Device,
+    ) -> Result<Self> {
+        let layout = spec.layout()?;
+        let mut flat = Vec::with_capacity(n * layout.len);
+        for _ in 0..n {
+            let last = layout.layers.len() - 1;
+            for (l, layer) in layout.layers.iter().enumerate() {
+                let init = if l == last {
+                    spec.output_init
+                } else {
+                    spec.hidden_init
+                };
+                flat.extend(init.sample(layer.fan_in, layer.fan_out, rng));
+                flat.extend(std::iter::repeat_n(spec.bias_init as f32, layer.fan_out));
+            }
+            flat.extend(std::iter::repeat_n(spec.extra_init as f32, spec.extra));
+        }
+        Self::from_flat(spec, n, &flat, device)
+    }
+
+    /// `n` networks with the given flat parameters `[n * P]` (particle-major).
+    pub fn from_flat(spec: MlpSpec, n: usize, flat: &[f32], device: &Device) -> Result<Self> {
+        let layout = spec.layout()?;
+        if n == 0 {
+            return Err(NnError::InvalidParam {
+                name: "n",
+                reason: "an ensemble needs at least one particle".into(),
+            });
+        }
+        if flat.len() != n * layout.len {
+            return Err(NnError::Shape {
+                context: "Ensemble::from_flat",
+                expected: format!("{} = {n} x {}", n * layout.len, layout.len),
+                got: flat.len().to_string(),
+            });
+        }
+        check_finite(flat, "Ensemble::from_flat")?;
+        let t = Tensor::from_slice(flat, (n, layout.len), device)?;
+        Ok(Self {
+            spec,
+            layout,
+            n,
+            params: Var::from_tensor(&t)?,
+        })
+    }
+
+    /// The architecture.
+    pub fn spec(&self) -> &MlpSpec {
+        &self.spec
+    }
+
+    /// The flat layout of one particle.
+    pub fn layout(&self) -> &Layout {
+        &self.layout
+    }
+
+    /// Number of particles `n`.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// Parameters per particle `P`.
+    pub fn num_params(&self) -> usize {
+        self.layout.len
+    }
+
+    /// The `[n, P]` parameter variable (its gradient is the per-particle gradient).
+    pub fn var(&self) -> &Var {
+        &self.params
+    }
+
+    /// The `[n, P]` parameters as a tensor that tracks gradients.
+    pub fn params(&self) -> &Tensor {
+        self.params.as_tensor()
+    }
+
+    /// The device the parameters live on.
+    pub fn device(&self) -> &Device {
+        self.params.device()
+    }
+
+    /// Forward pass on `x` `[n, B, input]`, giving `[n, B, output]`.
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        self.forward_with(self.params(), x)
+    }
+
+    /// Forward pass on the same `x` `[B, input]` for every particle, giving
+    /// `[n, B, output]`.
+    pub fn forward_shared(&self, x: &Tensor) -> Result<Tensor> {
+        let x = x
+            .unsqueeze(0)?
+            .broadcast_as((self.n, x.dim(0)?, x.dim(1)?))?
+            .contiguous()?;
+        self.forward(&x)
+    }
+
+    /// Forward pass with other parameters `[n, P]` (e.g. perturbed particles), so
+    /// gradients flow into whatever `params` depends on.
+    pub fn forward_with(&self, params: &Tensor, x: &Tensor) -> Result<Tensor> {
+        let n = self.n;
+        if params.dims() != [n, self.layout.len] {
+            return Err(NnError::Shape {
+                context: "Ensemble::forward_with (params)",
+                expected: format!("[{n}, {}]", self.layout.len),
+                got: format!("{:?}", params.dims()),
+            });
+        }
+        match x.dims() {
+            [xn, _, xi] if *xn == n && *xi == self.spec.input => {}
+            d => {
+                return Err(NnError::Shape {
+                    context: "Ensemble::forward (input)",
+                    expected: format!("[{n}, B, {}]", self.spec.input),
+                    got: format!("{d:?}"),
+                })
+            }
+        }
+        let last = self.layout.layers.len() - 1;
+        let mut h = x.clone();
+        for (l, layer) in self.layout.layers.iter().enumerate() {
+            let w = params
+                .narrow(1, layer.weight, layer.fan_in * layer.fan_out)?
+                .reshape((n, layer.fan_in, layer.fan_out))?;
+            let b = params
+                .narrow(1, layer.bias, layer.fan_out)?
+                .reshape((n, 1, layer.fan_out))?;
+            h = h.matmul(&w)?.broadcast_add(&b)?;
+            let act = if l == last {
+                self.spec.output_activation
+            } else {
+                self.spec.activation
+            };
+            h = act.apply(&h)?;
+        }
+        Ok(h)
+    }
+
+    /// The extra parameters `[n, extra]` (tracking gradients).
+    pub fn extra(&self) -> Result<Tensor> {
+        self.extra_of(self.params())
+    }
+
+    /// The extra parameters of other parameters `[n, P]`.
+    pub fn extra_of(&self, params: &Tensor) -> Result<Tensor> {
+        if self.layout.extra_len == 0 {
+            return Err(NnError::InvalidParam {
+                name: "extra",
+                reason: "this ensemble's spec has no extra parameters".into(),
+            });
+        }
+        Ok(params.narrow(D::Minus1, self.layout.extra, self.layout.extra_len)?)
+    }
+
+    /// All parameters, particle-major `[n * P]`.
+    pub fn to_flat(&self) -> Result<Vec<f32>> {
+        Ok(self
+            .params()
+            .flatten_all()?
+            .to_dtype(DType::F32)?
+            .to_vec1()?)
+    }
+
+    /// Replaces all parameters with `flat` `[n * P]`.
+    pub fn set_flat(&self, flat: &[f32]) -> Result<()> {
+        if flat.len() != self.n * self.layout.len {
+            return Err(NnError::Shape {
+                context: "Ensemble::set_flat",
+                expected: (self.n * self.layout.len).to_string(),
+                got: flat.len().to_string(),
+            });
+        }
+        check_finite(flat, "Ensemble::set_flat")?;
+        let t = Tensor::from_slice(flat, (self.n, self.layout.len), self.device())?;
+        Ok(self.params.set(&t)?)
+    }
+
+    /// Replaces all parameters with the `[n, P]` tensor `t`.
+    pub fn set_params(&self, t: &Tensor) -> Result<()> {
+        if t.dims() != [self.n, self.layout.len] {
+            return Err(NnError::Shape {
+                context: "Ensemble::set_params",
+                expected: format!("[{}, {}]", self.n, self.layout.len),
+                got: format!("{:?}", t.dims()),
+            });
+        }
+        Ok(self.params.set(&t.detach())?)
+    }
+
+    /// Particle `i`'s flat parameter vector `[P]`.
+    pub fn particle(&self, i: usize) -> Result<Vec<f32>> {
+        self.check_index(i)?;
+        Ok(self.params().get(i)?.to_vec1()?)
+    }
+
+    /// Overwrites particle `i`'s flat parameter vector.
+    pub fn set_particle(&self, i: usize, values: &[f32]) -> Result<()> {
+        self.check_index(i)?;
+        if values.len() != self.layout.len {
+            return Err(NnError::Shape {
+                context: "Ensemble::set_particle",
+                expected: self.layout.len.to_string(),
+                got: values.len().to_string(),
+            });
+        }
+        let mut flat = self.to_flat()?;
+        let p = self.layout.len;
+        flat[i * p..(i + 1) * p].copy_from_slice(values);
+        self.set_flat(&flat)
+    }
+
+    /// Ensemble of the particles `indices` (copies, in that order).
+    pub fn select(&self, indices: &[usize]) -> Result<Self> {
+        let flat = self.to_flat()?;
+        let p = self.layout.len;
+        let mut out = Vec::with_capacity(indices.len() * p);
+        for &i in indices {
+            self.check_index(i)?;
+            out.extend_from_slice(&flat[i * p..(i + 1) * p]);
+        }
+        Self::from_flat(self.spec.clone(), indices.len(), &out, self.device())
+    }
+
+    fn check_index(&self, i: usize) -> Result<()> {
+        if i < self.n {
+            Ok(())
+        } else {
+            Err(NnError::Index {
+                context: "Ensemble particle",
+                index: i,
+                len: self.n,
+            })
+        }
+    }
+}
+
+/// Checks that every value is finite.
+pub(crate) fn check_finite(x: &[f32], context: &str) -> Result<()> {
+    match x.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(NnError::NonFinite {
+            context: format!("{context} (entry {i})"),
+        }),
+    }
+}

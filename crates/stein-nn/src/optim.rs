@@ -1,0 +1,217 @@
+//! Adam and per-particle gradient-norm clipping.
+//!
+//! Adam is elementwise, so on an ensemble's `[n, P]` parameters it already acts
+//! row by row: each particle has its own first and second moments. The step
+//! count (and with it the bias correction) belongs to the optimizer; every step
+//! updates every row, so all rows share it, exactly as `n` separate Adams stepped
+//! together would.
+
+use candle_core::{Tensor, Var, D};
+
+use crate::error::{NnError, Result};
+
+/// Adam's hyperparameters (PyTorch's defaults; Kingma & Ba 2015, Algorithm 1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AdamParams {
+    pub lr: f64,
+    pub beta1: f64,
+    pub beta2: f64,
+    pub eps: f64,
+    /// L2 penalty added to the gradient (PyTorch `Adam`'s `weight_decay`), 0 by
+    /// default.
+    pub weight_decay: f64,
+}
+
+impl Default for AdamParams {
+    fn default() -> Self {
+        Self {
+            lr: 1e-3,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            weight_decay: 0.0,
+        }
+    }
+}
+
+/// Validated [`AdamParams`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ValidAdamParams(AdamParams);
+
+impl ValidAdamParams {
+    pub fn get(&self) -> &AdamParams {
+        &self.0
+    }
+}
+
+impl AdamParams {
+    /// Adam with learning rate `lr`, the other settings default.
+    pub fn with_lr(lr: f64) -> Self {
+        Self {
+            lr,
+            ..Self::default()
+        }
+    }
+
+    /// Checks `lr > 0`, `0 <= beta < 1`, `eps > 0`, `weight_decay >= 0`.
+    pub fn check(&self) -> Result<ValidAdamParams> {
+        let bad = |name: &'static str, reason: &str| {
+            Err(NnError::InvalidParam {
+                name,
+                reason: reason.into(),
+            })
+        };
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return bad("lr", "must be finite and positive");
+        }
+        if !(0.0..1.0).contains(&self.beta1) || !(0.0..1.0).contains(&self.beta2) {
+            return bad("beta", "betas must lie in [0, 1)");
+        }
+        if !(self.eps.is_finite() && self.eps > 0.0) {
+            return bad("eps", "must be finite and positive");
+        }
+        if !(self.weight_decay.is_finite() && self.weight_decay >= 0.0) {
+            return bad("weight_decay", "must be finite and non-negative");
+        }
+        Ok(ValidAdamParams(*self))
+    }
+}
+
+/// Adam over one parameter variable (an ensemble's `[n, P]`, or any other).
+#[derive(Debug, Clone)]
+pub struct Adam {
+    params: AdamParams,
+    m: Tensor,
+    v: Tensor,
+    t: u64,
+}
+
+impl Adam {
+    /// An optimizer for `var` (moments zero, step 0).
+    pub fn new(var: &Var, params: ValidAdamParams) -> Result<Self> {
+        let m = var.as_tensor().zeros_like()?.detach();
+        Ok(Self {
+            params: params.0,
+            v: m.clone(),
+            m,
+            t: 0,
+        })
+    }
+
+    pub fn params(&self) -> &AdamParams {
+        &self.params
+    }
+
+    /// Changes the learning rate (schedules, annealing).
+    pub fn set_lr(&mut self, lr: f64) -> Result<()> {
+        AdamParams { lr, ..self.params }.check()?;
+        self.params.lr = lr;
+        Ok(())
+    }
+
+    /// Steps taken.
+    pub fn step_count(&self) -> u64 {
+        self.t
+    }
+
+    /// First moment.
+    pub fn m(&self) -> &Tensor {
+        &self.m
+    }
+
+    /// Second moment.
+    pub fn v(&self) -> &Tensor {
+        &self.v
+    }
+
+    /// Restores the state (checkpoints): moments of the variable's shape.
+    pub fn set_state(&mut self, m: Tensor, v: Tensor, t: u64) -> Result<()> {
+        if m.dims() != self.m.dims() || v.dims() != self.v.dims() {
+            return Err(NnError::Shape {
+                context: "Adam::set_state",
+                expected: format!("{:?}", self.m.dims()),
+                got: format!("{:?} and {:?}", m.dims(), v.dims()),
+            });
+        }
+        self.m = m.detach();
+        self.v = v.detach();
+        self.t = t;
+        Ok(())
+    }
+
+    /// One descent step on `var` with gradient `grad` (of `var`'s shape), as
+    /// PyTorch's `Adam`:
+    /// `m = b1 m + (1 - b1) g`, `v = b2 v + (1 - b2) g^2`,
+    /// `var -= lr / (1 - b1^t) * m / (sqrt(v) / sqrt(1 - b2^t) + eps)`.
+    /// To ascend an objective, pass its negated gradient.
+    pub fn step(&mut self, var: &Var, grad: &Tensor) -> Result<()> {
+        if grad.dims() != self.m.dims() {
+            return Err(NnError::Shape {
+                context: "Adam::step",
+                expected: format!("{:?}", self.m.dims()),
+                got: format!("{:?}", grad.dims()),
+            });
+        }
+        let p = &self.params;
+        let theta = var.as_tensor().detach();
+        let mut g = grad.detach();
+        if p.weight_decay != 0.0 {
+            g = (g + (&theta * p.weight_decay)?)?;
+        }
+        self.t += 1;
+        let t = self.t as i32;
+        let m = ((&self.m * p.beta1)? + (&g * (1.0 - p.beta1))?)?;
+        let v = ((&self.v * p.beta2)? + (g.sqr()? * (1.0 - p.beta2))?)?;
+        let bc1 = 1.0 - p.beta1.powi(t);
+        let bc2 = 1.0 - p.beta2.powi(t);
+        let denom = (v.sqrt()? * (1.0 / bc2.sqrt()))?.affine(1.0, p.eps)?;
+        let update = ((&m / denom)? * (p.lr / bc1))?;
+        var.set(&(theta - update)?)?;
+        self.m = m;
+        self.v = v;
+        Ok(())
+    }
+}
+
+/// Per-row L2 norms of several `[n, P_k]` gradients taken together: row `i`'s
+/// norm is `sqrt(sum_k |g_k[i]|^2)`, shape `[n]`.
+pub fn row_norms(grads: &[&Tensor]) -> Result<Tensor> {
+    let first = grads.first().ok_or_else(|| NnError::InvalidParam {
+        name: "grads",
+        reason: "needs at least one gradient".into(),
+    })?;
+    let n = first.dim(0)?;
+    let mut sq = Tensor::zeros(n, first.dtype(), first.device())?;
+    for g in grads {
+        if g.rank() != 2 || g.dim(0)? != n {
+            return Err(NnError::Shape {
+                context: "row_norms",
+                expected: format!("[{n}, P]"),
+                got: format!("{:?}", g.dims()),
+            });
+        }
+        sq = (sq + g.sqr()?.sum(D::Minus1)?)?;
+    }
+    Ok(sq.sqrt()?)
+}
+
+/// Clips each particle's gradient (row `i` of every `[n, P_k]` tensor, taken
+/// together) to L2 norm at most `max_norm`, as PyTorch's `clip_grad_norm_` does for
+/// one network: scale `min(1, max_norm / (norm + 1e-6))`. Returns the clipped
+/// gradients and the norms before clipping `[n]`.
+pub fn clip_grad_norm_rows(grads: &[&Tensor], max_norm: f64) -> Result<(Vec<Tensor>, Vec<f32>)> {
+    if !(max_norm.is_finite() && max_norm > 0.0) {
+        return Err(NnError::InvalidParam {
+            name: "max_norm",
+            reason: format!("must be finite and positive, got {max_norm}"),
+        });
+    }
+    let norms = row_norms(grads)?;
+    let scale = (norms.affine(1.0, 1e-6)?.recip()? * max_norm)?.clamp(0.0, 1.0)?;
+    let scale = scale.unsqueeze(1)?;
+    let clipped = grads
+        .iter()
+        .map(|g| Ok(g.broadcast_mul(&scale)?))
+        .collect::<Result<Vec<_>>>()?;
+    Ok((clipped, norms.to_vec1()?))
+}

@@ -1,0 +1,107 @@
+//! Running mean and variance (Chan et al.'s parallel update, as Gymnasium's and
+//! Stable-Baselines3's `RunningMeanStd`).
+
+use crate::error::{NnError, Result};
+
+/// Running mean and variance of vectors of dimension `dim`, in f64.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunningMeanStd {
+    mean: Vec<f64>,
+    var: Vec<f64>,
+    count: f64,
+}
+
+impl RunningMeanStd {
+    /// Mean 0, variance 1, count `1e-4` (Gymnasium's initial state).
+    pub fn new(dim: usize) -> Self {
+        Self {
+            mean: vec![0.0; dim],
+            var: vec![1.0; dim],
+            count: 1e-4,
+        }
+    }
+
+    pub fn dim(&self) -> usize {
+        self.mean.len()
+    }
+
+    pub fn mean(&self) -> &[f64] {
+        &self.mean
+    }
+
+    pub fn var(&self) -> &[f64] {
+        &self.var
+    }
+
+    pub fn count(&self) -> f64 {
+        self.count
+    }
+
+    /// Adds a batch of rows, `batch.len() / dim` of them (population variance).
+    pub fn update(&mut self, batch: &[f32]) -> Result<()> {
+        let d = self.dim();
+        if d == 0 || batch.len() % d != 0 {
+            return Err(NnError::Shape {
+                context: "RunningMeanStd::update",
+                expected: format!("a multiple of {d}"),
+                got: batch.len().to_string(),
+            });
+        }
+        let rows = batch.len() / d;
+        if rows == 0 {
+            return Ok(());
+        }
+        if batch.iter().any(|x| !x.is_finite()) {
+            return Err(NnError::NonFinite {
+                context: "RunningMeanStd::update".into(),
+            });
+        }
+        let b = rows as f64;
+        for k in 0..d {
+            let col = batch.iter().skip(k).step_by(d).map(|x| *x as f64);
+            let bm = col.clone().sum::<f64>() / b;
+            let bv = col.map(|x| (x - bm).powi(2)).sum::<f64>() / b;
+            let delta = bm - self.mean[k];
+            let tot = self.count + b;
+            let m2 = self.var[k] * self.count + bv * b + delta * delta * self.count * b / tot;
+            self.mean[k] += delta * b / tot;
+            self.var[k] = m2 / tot;
+        }
+        self.count += b;
+        Ok(())
+    }
+
+    /// `clip((x - mean) / sqrt(var + eps), -clip, clip)` in place, row by row.
+    pub fn normalize(&self, x: &mut [f32], eps: f64, clip: f64) {
+        let d = self.dim().max(1);
+        for (i, v) in x.iter_mut().enumerate() {
+            let k = i % d;
+            let z = (*v as f64 - self.mean[k]) / (self.var[k] + eps).sqrt();
+            *v = z.clamp(-clip, clip) as f32;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn matches_direct_moments() {
+        let data: Vec<f32> = (0..60)
+            .map(|i| ((i * 37) % 11) as f32 * 0.5 - 2.0)
+            .collect();
+        let mut r = RunningMeanStd::new(3);
+        for chunk in data.chunks(9) {
+            r.update(chunk).unwrap_or_default();
+        }
+        for k in 0..3 {
+            let col: Vec<f64> = data.iter().skip(k).step_by(3).map(|x| *x as f64).collect();
+            let m = col.iter().sum::<f64>() / col.len() as f64;
+            let v = col.iter().map(|x| (x - m).powi(2)).sum::<f64>() / col.len() as f64;
+            assert!((r.mean()[k] - m).abs() < 1e-4, "{} {m}", r.mean()[k]);
+            assert!((r.var()[k] - v).abs() < 1e-3, "{} {v}", r.var()[k]);
+        }
+        assert!(r.update(&[1.0]).is_err());
+    }
+}

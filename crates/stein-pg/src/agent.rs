@@ -1,0 +1,241 @@
+//! Actor-critic agents over particle ensembles.
+//!
+//! The actor is one [`Ensemble`] of `n` policies; for a continuous action space
+//! its rows end with the state-independent log-std (the ensemble's "extra"
+//! parameters), so a particle's whole policy is one row of the `[n, P]` tensor and
+//! one backward gives every particle's policy gradient as a row. The critic (if
+//! any) is a separate `[n, P_v]` ensemble, so kernels over policies can leave it
+//! out.
+
+use candle_core::{DType, Device, Tensor, D};
+use rand::Rng;
+use stein_envs::Space;
+use stein_nn::{Activation, Categorical, DiagGaussian, Ensemble, Init, MlpSpec};
+
+use crate::error::{PgError, Result};
+
+/// What kind of actions the actor produces.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ActionKind {
+    /// `k` categories, logits from the actor.
+    Discrete(usize),
+    /// A diagonal Gaussian of dimension `low.len()`; actions sent to the env are
+    /// clipped to `[low, high]`, log-probabilities are of the unclipped sample
+    /// (as CleanRL's `ppo_continuous_action`).
+    Gaussian { low: Vec<f32>, high: Vec<f32> },
+}
+
+impl ActionKind {
+    /// From an env's action space.
+    pub fn from_space(space: &Space) -> Result<Self> {
+        match space {
+            Space::Discrete(k) if *k > 0 => Ok(ActionKind::Discrete(*k)),
+            Space::Box { low, high } if !low.is_empty() => Ok(ActionKind::Gaussian {
+                low: low.clone(),
+                high: high.clone(),
+            }),
+            s => Err(PgError::InvalidParam {
+                name: "action_space",
+                reason: format!("unsupported action space {s}"),
+            }),
+        }
+    }
+
+    /// Entries per action in flat buffers (1 for discrete).
+    pub fn act_dim(&self) -> usize {
+        match self {
+            ActionKind::Discrete(_) => 1,
+            ActionKind::Gaussian { low, .. } => low.len(),
+        }
+    }
+
+    /// Width of the actor's output.
+    pub fn output_dim(&self) -> usize {
+        match self {
+            ActionKind::Discrete(k) => *k,
+            ActionKind::Gaussian { low, .. } => low.len(),
+        }
+    }
+}
+
+/// Architecture of an agent (CleanRL's PPO agent by default: 64-64 tanh actor
+/// and critic, orthogonal init with gain sqrt(2), actor output gain 0.01, critic
+/// output gain 1, log-std initialised to 0).
+#[derive(Debug, Clone, PartialEq)]
+pub struct AgentSpec {
+    pub actor_hidden: Vec<usize>,
+    pub critic_hidden: Vec<usize>,
+    pub activation: Activation,
+    /// Whether the agent has a critic.
+    pub critic: bool,
+    pub log_std_init: f64,
+    pub actor_output_gain: f64,
+}
+
+impl Default for AgentSpec {
+    fn default() -> Self {
+        Self {
+            actor_hidden: vec![64, 64],
+            critic_hidden: vec![64, 64],
+            activation: Activation::Tanh,
+            critic: true,
+            log_std_init: 0.0,
+            actor_output_gain: 0.01,
+        }
+    }
+}
+
+/// Outputs of the policy (and critic) on a batch, each `[n, M]`.
+#[derive(Debug, Clone)]
+pub struct PolicyOutputs {
+    pub log_probs: Tensor,
+    pub entropy: Tensor,
+    pub values: Option<Tensor>,
+}
+
+/// `n` actor-critic agents.
+#[derive(Debug, Clone)]
+pub struct Agent {
+    pub actor: Ensemble,
+    pub critic: Option<Ensemble>,
+    pub kind: ActionKind,
+    pub obs_dim: usize,
+}
+
+impl Agent {
+    /// `n` agents for observations of `obs_dim` entries and `action_space`; the
+    /// actor's particles are drawn first, then the critic's.
+    pub fn new<R: Rng + ?Sized>(
+        spec: &AgentSpec,
+        obs_dim: usize,
+        action_space: &Space,
+        n: usize,
+        rng: &mut R,
+        device: &Device,
+    ) -> Result<Self> {
+        let kind = ActionKind::from_space(action_space)?;
+        let gain = std::f64::consts::SQRT_2;
+        let extra = match kind {
+            ActionKind::Discrete(_) => 0,
+            ActionKind::Gaussian { .. } => kind.act_dim(),
+        };
+        let actor_spec = MlpSpec::new(obs_dim, &spec.actor_hidden, kind.output_dim())
+            .activation(spec.activation)
+            .init(
+                Init::Orthogonal { gain },
+                Init::Orthogonal {
+                    gain: spec.actor_output_gain,
+                },
+            )
+            .extra(extra, spec.log_std_init);
+        let actor = Ensemble::new(actor_spec, n, rng, device)?;
+        let critic = if spec.critic {
+            let s = MlpSpec::new(obs_dim, &spec.critic_hidden, 1)
+                .activation(spec.activation)
+                .init(Init::Orthogonal { gain }, Init::Orthogonal { gain: 1.0 });
+            Some(Ensemble::new(s, n, rng, device)?)
+        } else {
+            None
+        };
+        Ok(Self {
+            actor,
+            critic,
+            kind,
+            obs_dim,
+        })
+    }
+
+    /// Number of particles.
+    pub fn n(&self) -> usize {
+        self.actor.n()
+    }
+
+    /// Critic values `[n, B]` of observations `[n, B, obs_dim]`.
+    pub fn values(&self, obs: &Tensor) -> Result<Option<Tensor>> {
+        match &self.critic {
+            Some(c) => Ok(Some(c.forward(obs)?.squeeze(D::Minus1)?)),
+            None => Ok(None),
+        }
+    }
+
+    /// Log-probabilities and entropies `[n, B]` of `actions` (`[n, B]` u32 for
+    /// discrete, `[n, B, act_dim]` f32 for Gaussian) and the values, all with
+    /// gradients.
+    pub fn evaluate(&self, obs: &Tensor, actions: &Tensor) -> Result<PolicyOutputs> {
+        let out = self.actor.forward(obs)?;
+        let (log_probs, entropy) = match &self.kind {
+            ActionKind::Discrete(_) => {
+                let d = Categorical::new(&out)?;
+                (d.log_prob(actions)?, d.entropy()?)
+            }
+            ActionKind::Gaussian { .. } => {
+                let d = self.gaussian(&out)?;
+                (d.log_prob(actions)?, d.entropy()?)
+            }
+        };
+        Ok(PolicyOutputs {
+            log_probs,
+            entropy,
+            values: self.values(obs)?,
+        })
+    }
+
+    fn gaussian(&self, mean: &Tensor) -> Result<DiagGaussian> {
+        let log_std = self.actor.extra()?.unsqueeze(1)?;
+        Ok(DiagGaussian::new(mean, &log_std)?)
+    }
+
+    /// Samples actions for observations `[n, B, obs_dim]`: the flat actions
+    /// `[n * B * act_dim]` (indices as f32 for discrete, unclipped samples for
+    /// Gaussian) and their log-probabilities `[n * B]`. With `deterministic`, the
+    /// mode (argmax or mean) and no noise.
+    pub fn act<R: Rng + ?Sized>(
+        &self,
+        obs: &Tensor,
+        rng: &mut R,
+        deterministic: bool,
+    ) -> Result<(Vec<f32>, Vec<f32>)> {
+        let out = self.actor.forward(obs)?.detach();
+        match &self.kind {
+            ActionKind::Discrete(_) => {
+                let d = Categorical::new(&out)?;
+                let a = if deterministic {
+                    d.mode()?
+                } else {
+                    d.sample(rng)?
+                };
+                let shape = out.dims()[..2].to_vec();
+                let at = Tensor::from_slice(&a, shape, out.device())?;
+                let lp = d.log_prob(&at)?.flatten_all()?.to_vec1::<f32>()?;
+                Ok((a.into_iter().map(|x| x as f32).collect(), lp))
+            }
+            ActionKind::Gaussian { .. } => {
+                let d = self.gaussian(&out)?;
+                let a = if deterministic {
+                    d.mean().clone()
+                } else {
+                    d.sample(rng)?
+                };
+                let lp = d.log_prob(&a)?.flatten_all()?.to_vec1::<f32>()?;
+                Ok((a.flatten_all()?.to_vec1::<f32>()?, lp))
+            }
+        }
+    }
+
+    /// The actions tensor [`Agent::evaluate`] expects, from flat actions of `n * B`
+    /// rows.
+    pub fn actions_tensor(&self, flat: &[f32], b: usize) -> Result<Tensor> {
+        let dev = self.actor.device();
+        let n = self.n();
+        match &self.kind {
+            ActionKind::Discrete(_) => {
+                let idx: Vec<u32> = flat.iter().map(|a| *a as u32).collect();
+                Ok(Tensor::from_vec(idx, (n, b), dev)?)
+            }
+            ActionKind::Gaussian { .. } => {
+                Ok(Tensor::from_slice(flat, (n, b, self.kind.act_dim()), dev)?
+                    .to_dtype(DType::F32)?)
+            }
+        }
+    }
+}

@@ -1,0 +1,282 @@
+//! Rollouts of an ensemble on a [`VecEnv`].
+//!
+//! The vector env holds `n * E` copies; copy `c` belongs to particle `c / E`.
+//! Each step is one actor forward (and one critic forward) on the `[n, E,
+//! obs_dim]` observations, one draw of every copy's action from the caller's RNG
+//! and one `VecEnv::step`. Where copies are truncated the critic is also run on
+//! their `final_obs` so the returns can bootstrap from it.
+
+use candle_core::{Device, Tensor};
+use rand::Rng;
+use stein_envs::{VecActions, VecEnv};
+
+use crate::agent::{ActionKind, Agent};
+use crate::error::{PgError, Result};
+
+/// A finished episode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeEnd {
+    pub particle: usize,
+    pub copy: usize,
+    /// Total env steps (all copies) when it ended.
+    pub global_step: usize,
+    pub ret: f64,
+    pub len: usize,
+    pub terminated: bool,
+}
+
+/// `T` steps of `n * E` copies, all arrays time-major `[T, n * E, ..]`.
+#[derive(Debug, Clone)]
+pub struct Rollout {
+    pub n: usize,
+    pub envs_per_particle: usize,
+    pub steps: usize,
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    pub obs: Vec<f32>,
+    /// The sampled (unclipped) actions; indices as f32 for discrete spaces.
+    pub actions: Vec<f32>,
+    pub log_probs: Vec<f32>,
+    pub rewards: Vec<f32>,
+    /// Critic values of `obs` (zero without a critic).
+    pub values: Vec<f32>,
+    /// Critic values of the observation each action led to, before autoreset
+    /// (`V(final_obs)` at truncations, 0 at terminations; zero without a critic).
+    pub next_values: Vec<f32>,
+    pub terminated: Vec<bool>,
+    pub truncated: Vec<bool>,
+    /// Episodes that ended during the rollout.
+    pub episodes: Vec<EpisodeEnd>,
+}
+
+impl Rollout {
+    /// Number of copies `n * E`.
+    pub fn num_copies(&self) -> usize {
+        self.n * self.envs_per_particle
+    }
+
+    /// Rows per particle `T * E`.
+    pub fn rows_per_particle(&self) -> usize {
+        self.steps * self.envs_per_particle
+    }
+
+    /// Reorders a time-major `[T, n * E, width]` array into particle-major
+    /// `[n, T * E, width]` (row `t * E + j` of particle `i` is copy `i * E + j` at
+    /// step `t`).
+    pub fn particle_major(&self, data: &[f32], width: usize) -> Result<Vec<f32>> {
+        let (n, e, t) = (self.n, self.envs_per_particle, self.steps);
+        if data.len() != t * n * e * width {
+            return Err(PgError::Shape {
+                context: "Rollout::particle_major",
+                expected: (t * n * e * width).to_string(),
+                got: data.len().to_string(),
+            });
+        }
+        let mut out = Vec::with_capacity(data.len());
+        for i in 0..n {
+            for s in 0..t {
+                let start = (s * n * e + i * e) * width;
+                out.extend_from_slice(&data[start..start + e * width]);
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// Steps an ensemble's copies and records rollouts.
+#[derive(Debug)]
+pub struct Collector {
+    venv: VecEnv,
+    n: usize,
+    e: usize,
+    global_step: usize,
+    device: Device,
+}
+
+impl Collector {
+    /// A collector for `n` particles with `envs_per_particle` copies each of the
+    /// registered env `env_name`, reset with `seed` (copy `c` gets `seed + c`).
+    pub fn new(
+        env_name: &str,
+        n: usize,
+        envs_per_particle: usize,
+        seed: u64,
+        device: &Device,
+    ) -> Result<Self> {
+        let venv = VecEnv::make(env_name, n * envs_per_particle)?;
+        Self::from_vec_env(venv, n, envs_per_particle, seed, device)
+    }
+
+    /// A collector over an existing vector env of `n * envs_per_particle` copies.
+    pub fn from_vec_env(
+        mut venv: VecEnv,
+        n: usize,
+        envs_per_particle: usize,
+        seed: u64,
+        device: &Device,
+    ) -> Result<Self> {
+        if n == 0 || envs_per_particle == 0 || venv.num_envs() != n * envs_per_particle {
+            return Err(PgError::InvalidParam {
+                name: "Collector",
+                reason: format!(
+                    "{} copies for {n} particles x {envs_per_particle} envs",
+                    venv.num_envs()
+                ),
+            });
+        }
+        venv.reset(Some(seed))?;
+        Ok(Self {
+            venv,
+            n,
+            e: envs_per_particle,
+            global_step: 0,
+            device: device.clone(),
+        })
+    }
+
+    /// The vector env.
+    pub fn vec_env(&self) -> &VecEnv {
+        &self.venv
+    }
+
+    /// The vector env, mutably (e.g. to set a rayon pool).
+    pub fn vec_env_mut(&mut self) -> &mut VecEnv {
+        &mut self.venv
+    }
+
+    /// Env steps taken so far (all copies).
+    pub fn global_step(&self) -> usize {
+        self.global_step
+    }
+
+    fn obs_tensor(&self, obs: &[f32]) -> Result<Tensor> {
+        Ok(Tensor::from_slice(
+            obs,
+            (self.n, self.e, self.venv.obs_dim()),
+            &self.device,
+        )?)
+    }
+
+    /// Runs `steps` steps of every copy with `agent`'s (stochastic) policy.
+    pub fn collect<R: Rng + ?Sized>(
+        &mut self,
+        agent: &Agent,
+        steps: usize,
+        rng: &mut R,
+    ) -> Result<Rollout> {
+        let (n, e) = (self.n, self.e);
+        let nc = n * e;
+        let d = self.venv.obs_dim();
+        if agent.n() != n || agent.obs_dim != d {
+            return Err(PgError::Shape {
+                context: "Collector::collect",
+                expected: format!("{n} particles, obs_dim {d}"),
+                got: format!("{} particles, obs_dim {}", agent.n(), agent.obs_dim),
+            });
+        }
+        if steps == 0 {
+            return Err(PgError::InvalidParam {
+                name: "steps",
+                reason: "must be positive".into(),
+            });
+        }
+        let ad = agent.kind.act_dim();
+        let mut r = Rollout {
+            n,
+            envs_per_particle: e,
+            steps,
+            obs_dim: d,
+            act_dim: ad,
+            obs: Vec::with_capacity(steps * nc * d),
+            actions: Vec::with_capacity(steps * nc * ad),
+            log_probs: Vec::with_capacity(steps * nc),
+            rewards: Vec::with_capacity(steps * nc),
+            values: Vec::with_capacity(steps * nc),
+            next_values: vec![0.0; steps * nc],
+            terminated: Vec::with_capacity(steps * nc),
+            truncated: Vec::with_capacity(steps * nc),
+            episodes: Vec::new(),
+        };
+        let mut clipped = vec![0.0f32; nc * ad];
+        let mut indices = vec![0usize; nc];
+        for t in 0..steps {
+            let obs = self.venv.obs().to_vec();
+            let x = self.obs_tensor(&obs)?;
+            let (actions, log_probs) = agent.act(&x, rng, false)?;
+            match agent.values(&x)? {
+                Some(v) => r.values.extend(v.flatten_all()?.to_vec1::<f32>()?),
+                None => r.values.extend(std::iter::repeat_n(0.0, nc)),
+            }
+            let step = match &agent.kind {
+                ActionKind::Discrete(_) => {
+                    for (i, a) in indices.iter_mut().zip(&actions) {
+                        *i = *a as usize;
+                    }
+                    self.venv.step(VecActions::Discrete(&indices))?
+                }
+                ActionKind::Gaussian { low, high } => {
+                    for (k, (c, a)) in clipped.iter_mut().zip(&actions).enumerate() {
+                        let j = k % ad;
+                        *c = a.clamp(low[j], high[j]);
+                    }
+                    self.venv.step(VecActions::Continuous(&clipped))?
+                }
+            };
+            r.rewards.extend_from_slice(step.rewards);
+            r.terminated.extend_from_slice(step.terminated);
+            r.truncated.extend_from_slice(step.truncated);
+            if step.truncated.iter().any(|x| *x) && agent.critic.is_some() {
+                let fo = Tensor::from_slice(step.final_obs, (n, e, d), &self.device)?;
+                if let Some(v) = agent.values(&fo)? {
+                    let v = v.flatten_all()?.to_vec1::<f32>()?;
+                    let row = &mut r.next_values[t * nc..(t + 1) * nc];
+                    for (c, (nv, vc)) in row.iter_mut().zip(&v).enumerate() {
+                        if step.truncated[c] && !step.terminated[c] {
+                            *nv = *vc;
+                        }
+                    }
+                }
+            }
+            r.obs.extend(obs);
+            r.actions.extend(actions);
+            r.log_probs.extend(log_probs);
+            self.global_step += nc;
+            for (copy, rec) in self.venv.take_finished() {
+                r.episodes.push(EpisodeEnd {
+                    particle: copy / e,
+                    copy,
+                    global_step: self.global_step,
+                    ret: rec.ret,
+                    len: rec.len,
+                    terminated: rec.terminated,
+                });
+            }
+        }
+        // Bootstrap values where the episode goes on: the next step's value, or the
+        // value of the last observation at the end of the rollout.
+        let last = match agent.values(&self.obs_tensor(self.venv.obs())?)? {
+            Some(v) => v.flatten_all()?.to_vec1::<f32>()?,
+            None => vec![0.0; nc],
+        };
+        for t in 0..steps {
+            for (c, last_c) in last.iter().enumerate() {
+                let i = t * nc + c;
+                if !(r.terminated[i] || r.truncated[i]) {
+                    r.next_values[i] = if t + 1 < steps {
+                        r.values[i + nc]
+                    } else {
+                        *last_c
+                    };
+                }
+            }
+        }
+        if let Some(i) = r.rewards.iter().position(|x| !x.is_finite()) {
+            return Err(PgError::NonFinite(format!(
+                "reward at step {} copy {}",
+                i / nc,
+                i % nc
+            )));
+        }
+        Ok(r)
+    }
+}

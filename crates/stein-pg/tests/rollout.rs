@@ -1,0 +1,161 @@
+//! Rollouts: layout, truncation bootstrapping from final_obs, and particles that
+//! do not see each other.
+use candle_core::{Device, Tensor};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use stein_envs::wrappers::TimeLimit;
+use stein_envs::{Action, CartPole, Env, VecEnv};
+use stein_pg::*;
+
+type R = std::result::Result<(), Box<dyn std::error::Error>>;
+
+fn short_cartpole() -> stein_envs::Result<Box<dyn Env>> {
+    Ok(Box::new(TimeLimit::new(CartPole::new(), 7)?))
+}
+
+#[test]
+fn rollout_bootstraps_truncations_from_final_obs() -> R {
+    let dev = Device::Cpu;
+    let (n, e, steps, seed) = (2, 2, 20, 5);
+    let venv = VecEnv::from_fn(n * e, |_| short_cartpole())?;
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let agent = Agent::new(
+        &AgentSpec::default(),
+        4,
+        venv.action_space(),
+        n,
+        &mut rng,
+        &dev,
+    )?;
+    let mut col = Collector::from_vec_env(venv, n, e, seed, &dev)?;
+    let r = col.collect(&agent, steps, &mut rng)?;
+    let nc = n * e;
+    assert_eq!(r.obs.len(), steps * nc * 4);
+    assert!(
+        r.truncated.iter().any(|t| *t),
+        "the 7-step limit must truncate"
+    );
+    let critic = agent.critic.as_ref().ok_or("critic")?;
+    // Replay each copy alone with the rollout's actions, to find its final
+    // observations.
+    for c in 0..nc {
+        let mut env = short_cartpole()?;
+        let mut obs = env.reset(Some(seed + c as u64))?;
+        for t in 0..steps {
+            let i = t * nc + c;
+            assert_eq!(
+                &r.obs[i * 4..(i + 1) * 4],
+                &obs[..],
+                "obs of copy {c} at {t}"
+            );
+            let tr = env.step(Action::Discrete(r.actions[i] as usize))?;
+            assert_eq!(
+                (tr.terminated, tr.truncated),
+                (r.terminated[i], r.truncated[i])
+            );
+            let p = c / e;
+            // The critic of particle p on the observation the action led to.
+            let mut x = vec![0.0f32; n * 4];
+            x[p * 4..(p + 1) * 4].copy_from_slice(&tr.obs);
+            let v = critic
+                .forward(&Tensor::from_vec(x, (n, 1, 4), &dev)?)?
+                .flatten_all()?
+                .to_vec1::<f32>()?[p];
+            if tr.terminated {
+                assert_eq!(r.next_values[i], 0.0);
+            } else {
+                assert!(
+                    (r.next_values[i] - v).abs() < 1e-6,
+                    "copy {c} step {t}: {} vs {v}",
+                    r.next_values[i]
+                );
+            }
+            obs = if tr.terminated || tr.truncated {
+                env.reset(None)?
+            } else {
+                tr.obs
+            };
+        }
+    }
+    // Particle-major reordering.
+    let pm = r.particle_major(&r.rewards, 1)?;
+    assert_eq!(pm[0], r.rewards[0]);
+    assert_eq!(pm[1], r.rewards[1]);
+    assert_eq!(pm[2], r.rewards[nc]);
+    assert_eq!(pm[steps * e], r.rewards[e]);
+    Ok(())
+}
+
+#[test]
+fn ensemble_policy_gradients_equal_single_agents_on_their_own_data() -> R {
+    // Particle i's row of the ensemble's [n, P] policy gradient equals the gradient
+    // of a one-particle agent with its parameters on its own copies' data.
+    let dev = Device::Cpu;
+    let (n, e, steps) = (3, 2, 16);
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let venv = VecEnv::make("CartPole-v1", n * e)?;
+    let agent = Agent::new(
+        &AgentSpec::default(),
+        4,
+        venv.action_space(),
+        n,
+        &mut rng,
+        &dev,
+    )?;
+    let mut col = Collector::from_vec_env(venv, n, e, 9, &dev)?;
+    let r = col.collect(&agent, steps, &mut rng)?;
+    let est = A2cParams {
+        ent_coef: 0.01,
+        ..A2cParams::default()
+    }
+    .check()?;
+    let g = particle_policy_gradients(&agent, &est, &r)?;
+    let ga = g.policy_ascent.to_vec2::<f32>()?;
+    let gc = g.critic_descent.ok_or("critic")?.to_vec2::<f32>()?;
+    let nc = n * e;
+    for i in 0..n {
+        let single = Agent {
+            actor: agent.actor.select(&[i])?,
+            critic: Some(agent.critic.as_ref().ok_or("critic")?.select(&[i])?),
+            kind: agent.kind.clone(),
+            obs_dim: 4,
+        };
+        // The rollout restricted to particle i's copies.
+        let pick = |data: &[f32], w: usize| -> Vec<f32> {
+            (0..steps)
+                .flat_map(|t| data[(t * nc + i * e) * w..(t * nc + (i + 1) * e) * w].to_vec())
+                .collect()
+        };
+        let pickb = |data: &[bool]| -> Vec<bool> {
+            (0..steps)
+                .flat_map(|t| data[t * nc + i * e..t * nc + (i + 1) * e].to_vec())
+                .collect()
+        };
+        let ri = Rollout {
+            n: 1,
+            envs_per_particle: e,
+            steps,
+            obs_dim: 4,
+            act_dim: 1,
+            obs: pick(&r.obs, 4),
+            actions: pick(&r.actions, 1),
+            log_probs: pick(&r.log_probs, 1),
+            rewards: pick(&r.rewards, 1),
+            values: pick(&r.values, 1),
+            next_values: pick(&r.next_values, 1),
+            terminated: pickb(&r.terminated),
+            truncated: pickb(&r.truncated),
+            episodes: vec![],
+        };
+        let gi = particle_policy_gradients(&single, &est, &ri)?;
+        let gai = gi.policy_ascent.to_vec2::<f32>()?;
+        let gci = gi.critic_descent.ok_or("critic")?.to_vec2::<f32>()?;
+        for (a, b) in ga[i].iter().zip(&gai[0]) {
+            assert!((a - b).abs() < 1e-5, "particle {i}: {a} vs {b}");
+        }
+        for (a, b) in gc[i].iter().zip(&gci[0]) {
+            assert!((a - b).abs() < 1e-5);
+        }
+    }
+    Ok(())
+}
