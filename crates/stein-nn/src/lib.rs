@@ -56,3 +56,8 @@ pub use optim::{clip_grad_norm_rows, row_norms, Adam, AdamParams, ValidAdamParam
 pub use replay::{ReplayBuffer, ReplaySample};
 pub use running::RunningMeanStd;
 pub use trajectory::{Trajectory, TrajectoryBuffer};
+
+/// The README's example, compiled (and run) as a doctest.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

@@ -10,6 +10,8 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
     let r = match algo {
         "a2c" => train_a2c(env, &A2cParams::default().check()?, seed, steps, None)?,
         "ppo" => train_ppo(env, &PpoParams::default().check()?, seed, steps, None)?,
+        "ppo-pendulum" => train_ppo(env, &PpoParams::pendulum().check()?, seed, steps, None)?,
+        "ppo-continuous" => train_ppo(env, &PpoParams::continuous().check()?, seed, steps, None)?,
         "reinforce" => {
             train_reinforce(env, &ReinforceParams::default().check()?, seed, steps, None)?
         }

@@ -537,3 +537,37 @@ pub fn evaluate(
         })
         .collect())
 }
+
+/// Saves an agent (actor `actor.params`, critic `critic.params`) and, if given,
+/// its optimizers (`actor_opt.*`, `critic_opt.*`) as one safetensors file.
+pub fn save_agent(path: &Path, agent: &Agent, opt: Option<&AgentOptim>) -> Result<()> {
+    let mut ck = stein_nn::Checkpoint::new();
+    ck.add_ensemble("actor", &agent.actor);
+    if let Some(c) = &agent.critic {
+        ck.add_ensemble("critic", c);
+    }
+    if let Some(o) = opt {
+        ck.add_adam("actor_opt", &o.actor)?;
+        if let Some(c) = &o.critic {
+            ck.add_adam("critic_opt", c)?;
+        }
+    }
+    Ok(ck.save(path)?)
+}
+
+/// Loads a [`save_agent`] file into an agent (and optimizers) of the same
+/// shapes; another shape is an error.
+pub fn load_agent_into(path: &Path, agent: &Agent, opt: Option<&mut AgentOptim>) -> Result<()> {
+    let ck = stein_nn::Checkpoint::load(path, agent.actor.device())?;
+    ck.restore_ensemble("actor", &agent.actor)?;
+    if let Some(c) = &agent.critic {
+        ck.restore_ensemble("critic", c)?;
+    }
+    if let Some(o) = opt {
+        ck.restore_adam("actor_opt", &mut o.actor)?;
+        if let Some(c) = &mut o.critic {
+            ck.restore_adam("critic_opt", c)?;
+        }
+    }
+    Ok(())
+}

@@ -32,9 +32,9 @@ pub mod rollout;
 
 pub use agent::{ActionKind, Agent, AgentSpec, PolicyOutputs};
 pub use algorithm::{
-    apply_gradients, evaluate, particle_policy_gradients, rollout_tensors, train, train_a2c,
-    train_on, train_ppo, train_reinforce, update, AgentOptim, ParticleGradients, RolloutTensors,
-    TrainReport, UpdateStats,
+    apply_gradients, evaluate, load_agent_into, particle_policy_gradients, rollout_tensors,
+    save_agent, train, train_a2c, train_on, train_ppo, train_reinforce, update, AgentOptim,
+    ParticleGradients, RolloutTensors, TrainReport, UpdateStats,
 };
 pub use error::{PgError, Result};
 pub use estimator::{normalize_rows, Batch, Losses, PolicyGradient, Targets};
@@ -45,3 +45,8 @@ pub use params::{
 };
 pub use returns::{discounted_returns, gae};
 pub use rollout::{Collector, EpisodeEnd, Rollout};
+
+/// The README's example, compiled (and run) as a doctest.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

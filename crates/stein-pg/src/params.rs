@@ -257,6 +257,24 @@ impl PpoParams {
         p
     }
 
+    /// rl-baselines3-zoo's PPO settings for Pendulum-v1 (gamma 0.9, 4 envs x 1024
+    /// steps, 10 epochs, minibatches of 64, lr 1e-3, GAE 0.95, ent 0, clip 0.2),
+    /// without its gSDE exploration and normalisation wrappers.
+    pub fn pendulum() -> Self {
+        let mut p = Self {
+            gamma: 0.9,
+            update_epochs: 10,
+            num_minibatches: 64,
+            ent_coef: 0.0,
+            ..Self::default()
+        };
+        p.run.num_envs = 4;
+        p.run.num_steps = 1024;
+        p.run.adam.lr = 1e-3;
+        p.run.anneal_lr = false;
+        p
+    }
+
     pub fn check(&self) -> Result<ValidPpoParams> {
         unit("gamma", self.gamma)?;
         unit("gae_lambda", self.gae_lambda)?;
