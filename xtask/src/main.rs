@@ -103,6 +103,12 @@ fn reproduce(
     Ok(())
 }
 
+/// mimalloc keeps freed pages for reuse. glibc's malloc returns each large
+/// buffer (an n x n Gram matrix) to the OS and page-faults it back in on the next
+/// call; at n = 1000 that was most of an SVGD direction's time.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// Threads: the global rayon pool (which the kernels and environments use for
 /// work big enough to split) gets every core, while candle's matmuls run on one
 /// thread. candle reads `RAYON_NUM_THREADS` at every matmul and hands gemm to
@@ -114,7 +120,9 @@ fn configure_threads() {
     if std::env::var_os("RAYON_NUM_THREADS").is_none() {
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         // An error means the pool already exists, which is fine.
-        let _ = rayon::ThreadPoolBuilder::new().num_threads(cores).build_global();
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(cores)
+            .build_global();
         std::env::set_var("RAYON_NUM_THREADS", "1");
     }
 }

@@ -204,14 +204,23 @@ fn median_by_rank(count: usize, mut value_at: impl FnMut(usize) -> f64) -> f64 {
 /// passes; no sort of all `n^2` values.
 fn select<T: Real, I: Iterator<Item = T>>(values: impl Fn() -> I, k: usize) -> f64 {
     const BITS: u32 = 16;
-    let bucket = |v: T| (v.to_f64().to_bits() >> (64 - BITS)) as usize;
-    let mut hist = vec![0usize; 1 << BITS];
-    values().for_each(|v| hist[bucket(v)] += 1);
-    let (mut below, mut b) = (0usize, 0usize);
-    while below + hist[b] <= k {
-        below += hist[b];
-        b += 1;
+    thread_local! {
+        // Reused between calls: a fresh 256 KiB buffer would be mmapped and
+        // page-faulted on every call.
+        static HIST: std::cell::RefCell<Vec<u32>> = const { std::cell::RefCell::new(Vec::new()) };
     }
+    let bucket = |v: T| (v.to_f64().to_bits() >> (64 - BITS)) as usize;
+    let (below, b) = HIST.with_borrow_mut(|hist| {
+        hist.clear();
+        hist.resize(1 << BITS, 0);
+        values().for_each(|v| hist[bucket(v)] += 1);
+        let (mut below, mut b) = (0usize, 0usize);
+        while below + hist[b] as usize <= k {
+            below += hist[b] as usize;
+            b += 1;
+        }
+        (below, b)
+    });
     let mut gathered: Vec<f64> = values()
         .filter(|&v| bucket(v) == b)
         .map(|v| v.to_f64())
