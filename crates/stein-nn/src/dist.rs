@@ -68,7 +68,19 @@ impl Categorical {
     /// uniform from `rng`.
     pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> Result<Vec<u32>> {
         let k = self.num_categories()?;
+        if k == 0 {
+            return Err(NnError::Shape {
+                context: "Categorical::sample",
+                expected: "at least one category".into(),
+                got: "0".into(),
+            });
+        }
         let lp: Vec<f32> = self.log_probs.detach().flatten_all()?.to_vec1()?;
+        if let Some(i) = lp.iter().position(|x| x.is_nan()) {
+            return Err(NnError::NonFinite {
+                context: format!("Categorical::sample (log-probability {i} is NaN)"),
+            });
+        }
         let mut out = Vec::with_capacity(lp.len() / k.max(1));
         for row in lp.chunks(k) {
             let u: f64 = rng.random();

@@ -73,7 +73,10 @@ impl RunningMeanStd {
 
     /// `clip((x - mean) / sqrt(var + eps), -clip, clip)` in place, row by row.
     pub fn normalize(&self, x: &mut [f32], eps: f64, clip: f64) {
-        let d = self.dim().max(1);
+        let d = self.dim();
+        if d == 0 {
+            return;
+        }
         for (i, v) in x.iter_mut().enumerate() {
             let k = i % d;
             let z = (*v as f64 - self.mean[k]) / (self.var[k] + eps).sqrt();

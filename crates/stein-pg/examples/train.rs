@@ -7,8 +7,13 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
     let env = args.get(2).map(String::as_str).unwrap_or("CartPole-v1");
     let seed: u64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(0);
     let steps: usize = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(50_000);
+    let particles: usize = args.get(5).and_then(|s| s.parse().ok()).unwrap_or(1);
     let r = match algo {
-        "a2c" => train_a2c(env, &A2cParams::default().check()?, seed, steps, None)?,
+        "a2c" => {
+            let mut p = A2cParams::default();
+            p.run.num_particles = particles;
+            train_a2c(env, &p.check()?, seed, steps, None)?
+        }
         "ppo" => train_ppo(env, &PpoParams::default().check()?, seed, steps, None)?,
         "ppo-pendulum" => train_ppo(env, &PpoParams::pendulum().check()?, seed, steps, None)?,
         "ppo-continuous" => train_ppo(env, &PpoParams::continuous().check()?, seed, steps, None)?,
@@ -34,7 +39,13 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
             next += steps / 10;
         }
     }
-    let eval = evaluate(&r.agent, env, 10, 1000, true)?;
+    let eval = evaluate(
+        &r.agent,
+        env,
+        if particles > 1 { 2 } else { 10 },
+        1000,
+        true,
+    )?;
     println!(
         "{algo} {env} seed {seed}: steps {} wall {:.1}s sps {:.0} ms/update {:.2} last10 {:.1} first150 {:?} eval {:?}",
         r.global_steps, r.wall_s, r.sps, r.ms_per_update, r.mean_last_returns(10), r.first_step_reaching(150.0, 10), eval

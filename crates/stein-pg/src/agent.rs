@@ -217,7 +217,11 @@ impl Agent {
                     d.sample(rng)?
                 };
                 let lp = d.log_prob(&a)?.flatten_all()?.to_vec1::<f32>()?;
-                Ok((a.flatten_all()?.to_vec1::<f32>()?, lp))
+                let a = a.flatten_all()?.to_vec1::<f32>()?;
+                if let Some(i) = a.iter().position(|x| !x.is_finite()) {
+                    return Err(PgError::NonFinite(format!("Gaussian action entry {i}")));
+                }
+                Ok((a, lp))
             }
         }
     }

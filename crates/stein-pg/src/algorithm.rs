@@ -215,6 +215,12 @@ pub fn update<P: PolicyGradient + ?Sized, R: Rng + ?Sized>(
     }
     let full = rollout_tensors(agent, est, rollout)?;
     let m = full.rows()?;
+    if m == 0 {
+        return Err(PgError::InvalidParam {
+            name: "rollout",
+            reason: "no rows to update on".into(),
+        });
+    }
     let k = est.minibatches().clamp(1, m);
     let mut idx: Vec<u32> = (0..m as u32).collect();
     let (mut s, mut count) = (UpdateStats::default(), 0usize);

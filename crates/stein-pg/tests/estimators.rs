@@ -279,3 +279,71 @@ fn params_are_checked() {
     assert!(p.check().is_err());
     assert!(PpoParams::continuous().check().is_ok());
 }
+
+#[test]
+fn gaussian_policy_gradient_of_mean_and_log_std_by_hand() -> R {
+    // One particle, linear mean mu = x w + b, log-std s: d/ds of
+    // -(1/M) sum A log N(a; mu, e^{2s}) - c H = -(1/M) sum A ((a - mu)^2 e^{-2s} - 1) - c.
+    let dev = Device::Cpu;
+    let (w, b, s) = ([0.4f32, -0.3], 0.1f32, -0.2f32);
+    let actor = Ensemble::from_flat(
+        MlpSpec::new(2, &[], 1).extra(1, 0.0),
+        1,
+        &[w[0], w[1], b, s],
+        &dev,
+    )?;
+    let critic = Ensemble::from_flat(MlpSpec::new(2, &[], 1), 1, &[0.0, 0.0, 0.0], &dev)?;
+    let agent = Agent {
+        actor,
+        critic: Some(critic),
+        kind: ActionKind::Gaussian {
+            low: vec![-2.0],
+            high: vec![2.0],
+        },
+        obs_dim: 2,
+    };
+    let acts = [0.7f32, -0.4, 1.1];
+    let obs = Tensor::new(&[X], &dev)?;
+    let act = agent.actions_tensor(&acts, 3)?;
+    let out = agent.evaluate(&obs, &act)?;
+    let c = 0.05;
+    let est = A2cParams {
+        ent_coef: c,
+        ..A2cParams::default()
+    }
+    .check()?;
+    let batch = Batch {
+        advantages: Tensor::new(&[ADV[0]], &dev)?,
+        returns: Tensor::new(&[RET[0]], &dev)?,
+        old_log_probs: out.log_probs.detach(),
+        old_values: out.values.as_ref().ok_or("values")?.detach(),
+    };
+    let g = est.loss(&batch, &out)?.total.backward()?;
+    let ga = g
+        .get(agent.actor.params())
+        .ok_or("grad")?
+        .flatten_all()?
+        .to_vec1::<f32>()?;
+    let mut want = [0.0f64; 4];
+    let sd2 = (2.0 * s as f64).exp();
+    for m in 0..3 {
+        let x = [X[m][0] as f64, X[m][1] as f64, 1.0];
+        let mu = x[0] * w[0] as f64 + x[1] * w[1] as f64 + b as f64;
+        let diff = acts[m] as f64 - mu;
+        let a = ADV[0][m] as f64;
+        for j in 0..3 {
+            want[j] -= a * diff / sd2 * x[j] / 3.0;
+        }
+        want[3] -= a * (diff * diff / sd2 - 1.0) / 3.0;
+    }
+    want[3] -= c;
+    for j in 0..4 {
+        assert!(
+            (ga[j] as f64 - want[j]).abs() < 1e-5,
+            "param {j}: {} vs {}",
+            ga[j],
+            want[j]
+        );
+    }
+    Ok(())
+}
