@@ -159,3 +159,31 @@ fn ensemble_policy_gradients_equal_single_agents_on_their_own_data() -> R {
     }
     Ok(())
 }
+
+#[test]
+fn training_writes_cleanrl_metrics_to_csv() -> R {
+    let dir = std::env::temp_dir().join(format!("stein-pg-csv-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let path = dir.join("metrics.csv");
+    let p = A2cParams::default().check()?;
+    let report = train_a2c("CartPole-v1", &p, 3, 2_000, Some(&path))?;
+    let text = std::fs::read_to_string(&path)?;
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("global_step,metric,value"));
+    for name in [
+        "charts/episodic_return",
+        "charts/episodic_length",
+        "charts/SPS",
+        "charts/learning_rate",
+        "losses/policy_loss",
+        "losses/value_loss",
+        "losses/entropy",
+    ] {
+        assert!(text.contains(&format!(",{name},")), "{name} missing");
+    }
+    assert_eq!(text.lines().count(), report.metrics.len() + 1);
+    assert_eq!(report.global_steps, 2_000);
+    assert!(report.updates == 50 && report.ms_per_update > 0.0 && report.sps > 0.0);
+    std::fs::remove_dir_all(&dir)?;
+    Ok(())
+}
