@@ -110,21 +110,24 @@ fn reproduce(
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 /// Threads: the global rayon pool (which the kernels and environments use for
-/// work big enough to split) gets every core, while candle's matmuls run on one
-/// thread. candle reads `RAYON_NUM_THREADS` at every matmul and hands gemm to
-/// rayon unless it is 1; for the small networks here that hand-off costs more
-/// than the product (REFERENCES section 8; a BNN SVGD step measured 13.2 ms with
-/// the hand-off and 4.0 ms without on 2 cores). The pool is built first because
-/// rayon reads the variable only once, when the global pool starts.
+/// work big enough to split) gets `STEINRL_THREADS` threads (default: every
+/// core), while candle's matmuls run on one thread. candle reads
+/// `RAYON_NUM_THREADS` at every matmul and hands gemm to rayon unless it is 1;
+/// for the small networks here that hand-off costs more than the product
+/// (REFERENCES section 8; a BNN SVGD step measured 13.2 ms with the hand-off and
+/// 4.0 ms without on 2 cores). The pool is built first because rayon reads the
+/// variable only once, when the global pool starts.
 fn configure_threads() {
-    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        // An error means the pool already exists, which is fine.
-        let _ = rayon::ThreadPoolBuilder::new()
-            .num_threads(cores)
-            .build_global();
-        std::env::set_var("RAYON_NUM_THREADS", "1");
-    }
+    let cores = std::env::var("STEINRL_THREADS")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+        .filter(|&n| n > 0)
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    // An error means the pool already exists, which is fine.
+    let _ = rayon::ThreadPoolBuilder::new()
+        .num_threads(cores)
+        .build_global();
+    std::env::set_var("RAYON_NUM_THREADS", "1");
 }
 
 fn main() -> ExitCode {
