@@ -24,6 +24,11 @@ pub fn registry() -> Vec<Bench> {
         run: svgd,
     },
     Bench {
+        name: "pg",
+        description: "A2C training on CartPole-v1 (64-64 tanh policy and critic): env steps per second and ms per update for 1 and 16 particles",
+        run: pg,
+    },
+    Bench {
         name: "svgd-parts",
         description: "where an n = 1000, d = 10 direction's time goes: RBF with a fixed bandwidth, RBF with the median, the whole direction",
         run: svgd_parts,
@@ -154,6 +159,30 @@ fn svgd_parts() -> Result<()> {
             let line = json!({"bench": name, "n": n, "d": d, "dtype": dt, "ms": (ms * 1e4).round() / 1e4, "repeats": repeats});
             println!("{line}");
         }
+    }
+    Ok(())
+}
+
+fn pg() -> Result<()> {
+    for particles in [1usize, 16] {
+        let mut p = stein_pg::A2cParams::default();
+        p.run.num_particles = particles;
+        let p = p
+            .check()
+            .map_err(|e| crate::error::XtaskError::Usage(format!("stein-pg: {e}")))?;
+        let steps = 50_000 * particles.min(4);
+        let r = stein_pg::train_a2c("CartPole-v1", &p, 0, steps, None)
+            .map_err(|e| crate::error::XtaskError::Usage(format!("stein-pg: {e}")))?;
+        let line = json!({
+            "bench": "a2c_cartpole",
+            "particles": particles,
+            "hidden": [64, 64],
+            "env_steps": r.global_steps,
+            "sps": r.sps.round(),
+            "ms_per_update": (r.ms_per_update * 1e3).round() / 1e3,
+            "threads_candle": 1,
+        });
+        println!("{line}");
     }
     Ok(())
 }

@@ -7,6 +7,7 @@
 //! and append it in [`registry`].
 
 pub mod bayes;
+pub mod pg;
 pub mod svgd;
 
 use crate::error::Result;
@@ -31,6 +32,7 @@ pub fn registry() -> Vec<Experiment> {
     let mut all = Vec::new();
     all.extend(svgd::experiments());
     all.extend(bayes::experiments());
+    all.extend(pg::experiments());
     all
 }
 

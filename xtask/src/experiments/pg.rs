@@ -1,0 +1,92 @@
+//! Policy-gradient sanity checks (stein-pg): A2C and REINFORCE on CartPole-v1,
+//! PPO on Pendulum-v1, each a single agent trained from a fixed seed.
+
+use super::{Experiment, Metric, Outcome, Table};
+use crate::error::{Result, XtaskError};
+use crate::sweep::RunCtx;
+use stein_pg::{
+    evaluate, train_a2c, train_ppo, train_reinforce, A2cParams, PpoParams, ReinforceParams,
+    TrainReport,
+};
+
+/// The experiments of this family.
+pub fn experiments() -> Vec<Experiment> {
+    vec![Experiment {
+        name: "pg-sanity",
+        description: "A2C (200k steps) and REINFORCE (300k) on CartPole-v1, PPO (rl-zoo Pendulum settings) on Pendulum-v1",
+        paper: "Solved thresholds: CartPole-v1 475 (Gymnasium), Pendulum-v1 about -200 for tuned PPO (rl-zoo)",
+        run: pg_sanity,
+    }]
+}
+
+fn pg_err(e: stein_pg::PgError) -> XtaskError {
+    XtaskError::Usage(format!("stein-pg: {e}"))
+}
+
+/// Mean deterministic evaluation return over 10 episodes (seeded apart from training).
+fn final_eval(r: &TrainReport, env: &str) -> Result<f64> {
+    let v = evaluate(&r.agent, env, 10, 1_000_000 + r.seed, true).map_err(pg_err)?;
+    Ok(v.iter().sum::<f64>() / v.len().max(1) as f64)
+}
+
+fn pg_sanity(ctx: &RunCtx) -> Result<Outcome> {
+    let a2c_steps = 200_000usize;
+    let reinforce_steps = 300_000usize;
+    let ppo_steps = ctx.profile.pick(300_000usize, 500_000);
+    ctx.progress.set_length((ctx.seeds * 3) as u64);
+    let a2c = A2cParams::default().check().map_err(pg_err)?;
+    let reinforce = ReinforceParams::default().check().map_err(pg_err)?;
+    let ppo = PpoParams::pendulum().check().map_err(pg_err)?;
+    let mut table = Table::new(&[
+        "seed",
+        "a2c_cartpole",
+        "reinforce_cartpole",
+        "ppo_pendulum",
+        "a2c_sps",
+        "ppo_sps",
+    ]);
+    let rows = ctx.over_seeds(|seed, _rng| {
+        let r = train_a2c("CartPole-v1", &a2c, seed, a2c_steps, None).map_err(pg_err)?;
+        let (a, a_sps) = (final_eval(&r, "CartPole-v1")?, r.sps);
+        ctx.progress.inc(1);
+        let r = train_reinforce("CartPole-v1", &reinforce, seed, reinforce_steps, None)
+            .map_err(pg_err)?;
+        let re = final_eval(&r, "CartPole-v1")?;
+        ctx.progress.inc(1);
+        let r = train_ppo("Pendulum-v1", &ppo, seed, ppo_steps, None).map_err(pg_err)?;
+        let (p, p_sps) = (final_eval(&r, "Pendulum-v1")?, r.sps);
+        ctx.progress.inc(1);
+        table.push(vec![seed as f64, a, re, p, a_sps, p_sps]);
+        Ok((a, re, p))
+    })?;
+    let col = |f: fn(&(f64, f64, f64)) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
+    let mut out = Outcome {
+        table,
+        ..Default::default()
+    };
+    out.metrics.push(
+        Metric::over_seeds("a2c_cartpole", &col(|r| r.0), "A2C, CartPole-v1, 200k steps: mean deterministic evaluation return (10 episodes), mean over seeds")
+            .at_least(475.0, "issue 4"),
+    );
+    out.metrics.push(
+        Metric::over_seeds(
+            "reinforce_cartpole",
+            &col(|r| r.1),
+            "REINFORCE, CartPole-v1, 300k steps: mean evaluation return, mean over seeds",
+        )
+        .at_least(195.0, "issue 4"),
+    );
+    out.metrics.push(
+        Metric::over_seeds("ppo_pendulum", &col(|r| r.2), "PPO (rl-zoo Pendulum settings, gamma 0.9), Pendulum-v1: mean evaluation return, mean over seeds")
+            .at_least(-300.0, "issue 4"),
+    );
+    out.config("a2c_steps", a2c_steps);
+    out.config("reinforce_steps", reinforce_steps);
+    out.config("ppo_steps", ppo_steps);
+    out.notes.push(
+        "Issue 4 asks A2C >= 475 for each of 3 seeds; metrics.csv has the per-seed evaluation returns. \
+         PPO uses rl-zoo's tuned Pendulum settings (gamma 0.9, as stein-pg's PpoParams::pendulum documents)."
+            .into(),
+    );
+    Ok(out)
+}
