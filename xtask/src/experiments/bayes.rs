@@ -2,6 +2,7 @@
 //! a Bayesian neural network, both on the red wine-quality data (REFERENCES
 //! section 1; Covertype cannot be downloaded here, the wine data ships in a crate).
 
+use super::svgd::authors_svgd;
 use super::{Experiment, Metric, Outcome, Table};
 use crate::error::Result;
 use crate::sweep::RunCtx;
@@ -9,9 +10,8 @@ use candle_core::{DType, Device, Tensor};
 use rand::seq::index::sample;
 use rand::Rng;
 use rand_distr::{Distribution, Gamma, StandardNormal};
-use stein_kernels::Rbf;
 use stein_ops::targets::{bnn_evaluate, BayesLogReg, Bnn, Dataset, Standardizer};
-use stein_ops::{Ascent, Optimizer, Schedule, Score, SvgdParams, SvgdSampler};
+use stein_ops::{Ascent, Optimizer, Score};
 
 /// The experiments of this family.
 pub fn experiments() -> Vec<Experiment> {
@@ -69,12 +69,7 @@ fn bayeslr(ctx: &RunCtx) -> Result<Outcome> {
             init.push(alpha.ln());
         }
         let mut theta = Tensor::from_vec(init, (particles, d + 1), &Device::Cpu)?;
-        let params = SvgdParams {
-            step_size: Schedule::Constant(step),
-            optimizer: Optimizer::adagrad_momentum(),
-            ..Default::default()
-        };
-        let mut svgd = SvgdSampler::new(params, Rbf::default())?;
+        let mut svgd = authors_svgd(step)?;
         for _ in 0..iterations {
             let idx = minibatch(rng, train.n, batch);
             theta = svgd.step(&theta, &model.batch(&idx)?)?.0;
@@ -157,12 +152,7 @@ fn bnn(ctx: &RunCtx) -> Result<Outcome> {
         );
         let model = Bnn::new(train.clone(), hidden)?;
         let mut theta = model.init_particles(particles, rng)?;
-        let params = SvgdParams {
-            step_size: Schedule::Constant(step),
-            optimizer: Optimizer::adagrad_momentum(),
-            ..Default::default()
-        };
-        let mut svgd = SvgdSampler::new(params, Rbf::default())?;
+        let mut svgd = authors_svgd(step)?;
         for _ in 0..iterations {
             let b = minibatch(rng, train.n, batch);
             theta = svgd.step(&theta, &model.batch(&b)?)?.0;

@@ -75,7 +75,9 @@ fn ksd_imq(x: &Tensor, target: &dyn Score) -> Result<f64> {
     Ok(ksd(&x, &s, &Imq::default(), Statistic::U)?)
 }
 
-fn authors_svgd(step: f64) -> Result<SvgdSampler<Rbf>> {
+/// SVGD as the authors run it: RBF with `h = med / log(n + 1)`, AdaGrad with
+/// momentum at a constant step.
+pub(crate) fn authors_svgd(step: f64) -> Result<SvgdSampler<Rbf>> {
     let params = SvgdParams {
         step_size: Schedule::Constant(step),
         optimizer: Optimizer::adagrad_momentum(),
