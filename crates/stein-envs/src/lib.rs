@@ -47,6 +47,7 @@ pub mod error;
 pub mod registry;
 pub mod space;
 pub mod tasks;
+mod validate;
 pub mod vec_env;
 pub mod wrappers;
 

@@ -1,10 +1,15 @@
 //! Acrobot-v1 (Sutton 1996; dynamics from Sutton & Barto's book), as Gymnasium's
 //! `acrobot.py` with its defaults ("book" dynamics, no torque noise).
 
-use super::{check_buf, check_state, discrete_action, uniform};
+use super::uniform;
 use crate::env::{Action, Env, StepInfo};
-use crate::error::{EnvError, Result};
+#[cfg(any(test, doc))]
+use crate::error::EnvError;
+use crate::error::Result;
 use crate::space::Space;
+use crate::validate::{
+    begin_classic_step, begin_reset, check_buf, discrete_action, set_array_state,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::f64::consts::PI;
@@ -150,10 +155,7 @@ impl Env for Acrobot {
     }
 
     fn reset_into(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<()> {
-        check_buf("Acrobot-v1 observation", obs, 6)?;
-        if let Some(seed) = seed {
-            self.rng = ChaCha8Rng::seed_from_u64(seed);
-        }
+        begin_reset("Acrobot-v1 observation", obs, 6, &mut self.rng, seed)?;
         for v in &mut self.state {
             *v = f64::from(uniform(&mut self.rng, -0.1, 0.1) as f32);
         }
@@ -163,13 +165,14 @@ impl Env for Acrobot {
 
     fn step_into(&mut self, action: Action<'_>, obs: &mut [f32]) -> Result<StepInfo> {
         let a = discrete_action(NAME, action, 3)?;
-        check_buf("Acrobot-v1 observation", obs, 6)?;
-        if !self.ready {
-            return Err(EnvError::NeedsReset {
-                env: NAME,
-                what: "step before reset or after termination",
-            });
-        }
+        begin_classic_step(
+            NAME,
+            "Acrobot-v1 observation",
+            obs,
+            6,
+            self.ready,
+            "step before reset or after termination",
+        )?;
         self.state = Self::dynamics(self.state, AVAIL_TORQUE[a]);
         let terminated = Self::is_terminal(&self.state);
         self.ready = !terminated;
@@ -186,8 +189,7 @@ impl Env for Acrobot {
     }
 
     fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        check_state(NAME, state, 4)?;
-        self.state.copy_from_slice(state);
+        set_array_state(NAME, &mut self.state, state)?;
         self.ready = true;
         Ok(())
     }

@@ -1,9 +1,14 @@
 //! CartPole-v1 (Barto, Sutton & Anderson 1983), as Gymnasium's `cartpole.py`.
 
-use super::{check_buf, check_state, discrete_action, uniform};
+use super::uniform;
 use crate::env::{Action, Env, StepInfo};
-use crate::error::{EnvError, Result};
+#[cfg(any(test, doc))]
+use crate::error::EnvError;
+use crate::error::Result;
 use crate::space::Space;
+use crate::validate::{
+    begin_classic_step, begin_reset, check_buf, discrete_action, set_array_state,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -108,10 +113,7 @@ impl Env for CartPole {
     }
 
     fn reset_into(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<()> {
-        check_buf("CartPole-v1 observation", obs, 4)?;
-        if let Some(seed) = seed {
-            self.rng = ChaCha8Rng::seed_from_u64(seed);
-        }
+        begin_reset("CartPole-v1 observation", obs, 4, &mut self.rng, seed)?;
         for v in &mut self.state {
             *v = uniform(&mut self.rng, -0.05, 0.05);
         }
@@ -121,13 +123,14 @@ impl Env for CartPole {
 
     fn step_into(&mut self, action: Action<'_>, obs: &mut [f32]) -> Result<StepInfo> {
         let a = discrete_action(NAME, action, 2)?;
-        check_buf("CartPole-v1 observation", obs, 4)?;
-        if !self.ready {
-            return Err(EnvError::NeedsReset {
-                env: NAME,
-                what: "step before reset or after termination",
-            });
-        }
+        begin_classic_step(
+            NAME,
+            "CartPole-v1 observation",
+            obs,
+            4,
+            self.ready,
+            "step before reset or after termination",
+        )?;
         self.state = Self::dynamics(self.state, a);
         let terminated = Self::is_terminal(&self.state);
         self.ready = !terminated;
@@ -144,8 +147,7 @@ impl Env for CartPole {
     }
 
     fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        check_state(NAME, state, 4)?;
-        self.state.copy_from_slice(state);
+        set_array_state(NAME, &mut self.state, state)?;
         self.ready = true;
         Ok(())
     }

@@ -38,77 +38,7 @@ use crate::error::EnvError;
 #[cfg(doc)]
 use rand_chacha::ChaCha8Rng;
 
-use crate::env::Action;
-use crate::error::{EnvError as Error, Result};
 use rand::Rng;
-
-/// Checks an output buffer's length.
-pub(crate) fn check_buf(what: &'static str, buf: &[f32], expected: usize) -> Result<()> {
-    if buf.len() == expected {
-        Ok(())
-    } else {
-        Err(Error::BufferShape {
-            what,
-            expected,
-            got: buf.len(),
-        })
-    }
-}
-
-/// The index of a discrete action in `0..n`, or a typed error.
-pub(crate) fn discrete_action(env: &'static str, action: Action<'_>, n: usize) -> Result<usize> {
-    match action {
-        Action::Discrete(a) if a < n => Ok(a),
-        Action::Discrete(a) => Err(Error::InvalidAction {
-            env,
-            action: a.to_string(),
-            space: format!("Discrete({n})"),
-        }),
-        Action::Continuous(_) => Err(Error::ActionKind {
-            env,
-            expected: "discrete",
-        }),
-    }
-}
-
-/// A continuous action of length `dim` with finite entries, or a typed error.
-pub(crate) fn continuous_action<'a>(
-    env: &'static str,
-    action: Action<'a>,
-    dim: usize,
-) -> Result<&'a [f32]> {
-    match action {
-        Action::Continuous(a) if a.len() != dim => Err(Error::ActionShape {
-            env,
-            expected: dim,
-            got: a.len(),
-        }),
-        Action::Continuous(a) if a.iter().any(|v| !v.is_finite()) => Err(Error::NonFinite {
-            env,
-            what: "action",
-        }),
-        Action::Continuous(a) => Ok(a),
-        Action::Discrete(_) => Err(Error::ActionKind {
-            env,
-            expected: "continuous",
-        }),
-    }
-}
-
-/// Checks a state given to `set_state`: its length and that it is finite.
-pub(crate) fn check_state(env: &'static str, state: &[f64], dim: usize) -> Result<()> {
-    if state.len() != dim {
-        return Err(Error::StateShape {
-            env,
-            expected: dim,
-            got: state.len(),
-        });
-    }
-    if state.iter().any(|v| !v.is_finite()) {
-        return Err(Error::NonFinite { env, what: "state" });
-    }
-    Ok(())
-}
 
 /// A draw from U[low, high) the way numpy's `uniform` forms it: `low + (high - low) * u`.
 pub(crate) fn uniform<R: Rng + ?Sized>(rng: &mut R, low: f64, high: f64) -> f64 {

@@ -1,9 +1,14 @@
 //! MountainCarContinuous-v0, as Gymnasium's `continuous_mountain_car.py`.
 
-use super::{check_buf, check_state, continuous_action, uniform};
+use super::uniform;
 use crate::env::{Action, Env, StepInfo};
-use crate::error::{EnvError, Result};
+#[cfg(any(test, doc))]
+use crate::error::EnvError;
+use crate::error::Result;
 use crate::space::Space;
+use crate::validate::{
+    begin_classic_step, begin_reset, check_buf, continuous_action, set_array_state,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -162,10 +167,13 @@ impl Env for MountainCarContinuous {
     }
 
     fn reset_into(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<()> {
-        check_buf("MountainCarContinuous-v0 observation", obs, 2)?;
-        if let Some(seed) = seed {
-            self.rng = ChaCha8Rng::seed_from_u64(seed);
-        }
+        begin_reset(
+            "MountainCarContinuous-v0 observation",
+            obs,
+            2,
+            &mut self.rng,
+            seed,
+        )?;
         self.state = [uniform(&mut self.rng, -0.6, -0.4), 0.0];
         self.ready = true;
         self.observe_into(obs)
@@ -173,13 +181,14 @@ impl Env for MountainCarContinuous {
 
     fn step_into(&mut self, action: Action<'_>, obs: &mut [f32]) -> Result<StepInfo> {
         let a = continuous_action(NAME, action, 1)?[0];
-        check_buf("MountainCarContinuous-v0 observation", obs, 2)?;
-        if !self.ready {
-            return Err(EnvError::NeedsReset {
-                env: NAME,
-                what: "step before reset or after termination",
-            });
-        }
+        begin_classic_step(
+            NAME,
+            "MountainCarContinuous-v0 observation",
+            obs,
+            2,
+            self.ready,
+            "step before reset or after termination",
+        )?;
         let (state, reward, terminated) = Self::dynamics(self.state, a);
         self.state = state;
         self.ready = !terminated;
@@ -196,8 +205,7 @@ impl Env for MountainCarContinuous {
     }
 
     fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        check_state(NAME, state, 2)?;
-        self.state.copy_from_slice(state);
+        set_array_state(NAME, &mut self.state, state)?;
         self.ready = true;
         Ok(())
     }

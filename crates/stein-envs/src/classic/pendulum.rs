@@ -1,9 +1,14 @@
 //! Pendulum-v1, as Gymnasium's `pendulum.py` (g = 10).
 
-use super::{check_buf, check_state, continuous_action, uniform};
+use super::uniform;
 use crate::env::{Action, Env, StepInfo};
-use crate::error::{EnvError, Result};
+#[cfg(any(test, doc))]
+use crate::error::EnvError;
+use crate::error::Result;
 use crate::space::Space;
+use crate::validate::{
+    begin_classic_step, begin_reset, check_buf, continuous_action, set_array_state,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::f64::consts::{PI, TAU};
@@ -100,10 +105,7 @@ impl Env for Pendulum {
     }
 
     fn reset_into(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<()> {
-        check_buf("Pendulum-v1 observation", obs, 3)?;
-        if let Some(seed) = seed {
-            self.rng = ChaCha8Rng::seed_from_u64(seed);
-        }
+        begin_reset("Pendulum-v1 observation", obs, 3, &mut self.rng, seed)?;
         self.state[0] = uniform(&mut self.rng, -PI, PI);
         self.state[1] = uniform(&mut self.rng, -1.0, 1.0);
         self.ready = true;
@@ -112,13 +114,14 @@ impl Env for Pendulum {
 
     fn step_into(&mut self, action: Action<'_>, obs: &mut [f32]) -> Result<StepInfo> {
         let u = continuous_action(NAME, action, 1)?[0];
-        check_buf("Pendulum-v1 observation", obs, 3)?;
-        if !self.ready {
-            return Err(EnvError::NeedsReset {
-                env: NAME,
-                what: "step before reset",
-            });
-        }
+        begin_classic_step(
+            NAME,
+            "Pendulum-v1 observation",
+            obs,
+            3,
+            self.ready,
+            "step before reset",
+        )?;
         let (state, reward) = Self::dynamics(self.state, u);
         self.state = state;
         self.observe_into(obs)?;
@@ -134,8 +137,7 @@ impl Env for Pendulum {
     }
 
     fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        check_state(NAME, state, 2)?;
-        self.state.copy_from_slice(state);
+        set_array_state(NAME, &mut self.state, state)?;
         self.ready = true;
         Ok(())
     }

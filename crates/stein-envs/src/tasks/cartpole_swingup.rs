@@ -62,6 +62,7 @@
 use crate::env::{Action, Env, StepInfo};
 use crate::error::Result;
 use crate::space::Space;
+use crate::validate;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use std::f64::consts::PI;
@@ -189,7 +190,7 @@ impl Cartpole {
         Cartpole {
             task,
             state: [0.0; 4],
-            rng: super::rng_from_seed(0),
+            rng: validate::rng_from_seed(0),
             ready: false,
             started: false,
             obs_space: Space::uniform_box(4, f32::NEG_INFINITY, f32::INFINITY),
@@ -236,10 +237,7 @@ impl Env for Cartpole {
     }
 
     fn reset_into(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<()> {
-        super::check_obs(self.name(), obs, 4)?;
-        if let Some(seed) = seed {
-            self.rng = super::rng_from_seed(seed);
-        }
+        validate::begin_reset(self.name(), obs, 4, &mut self.rng, seed)?;
         let rng = &mut self.rng;
         self.state = match self.task {
             CartpoleTask::Swingup => [
@@ -261,11 +259,7 @@ impl Env for Cartpole {
 
     fn step_into(&mut self, action: Action<'_>, obs: &mut [f32]) -> Result<StepInfo> {
         let name = self.name();
-        super::check_obs(name, obs, 4)?;
-        let a = super::continuous_action(name, action, 1)?;
-        if !self.ready {
-            return Err(super::needs_reset(name, self.started));
-        }
+        let a = validate::begin_task_step(name, obs, 4, action, 1, (self.ready, self.started))?;
         let force = FORCE_MAX * super::clip_unit(a[0]);
         let state = integrate(&self.state, force, DT);
         let terminated = is_done(self.task, &state);
@@ -273,11 +267,8 @@ impl Env for Cartpole {
         let before = std::mem::replace(&mut self.state, state);
         let mut out = [0.0f32; 4];
         self.write_obs(&mut out);
-        if let Err(e) = super::check_step(name, &self.state, &out, reward) {
-            self.state = before;
-            return Err(e);
-        }
-        obs.copy_from_slice(&out);
+        let checked = validate::check_step(name, &self.state, &out, reward);
+        validate::commit_step(checked, &out, obs, || self.state = before)?;
         self.ready = !terminated;
         Ok(StepInfo {
             reward,
@@ -291,7 +282,7 @@ impl Env for Cartpole {
     }
 
     fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        super::check_state(self.name(), state, 4)?;
+        validate::check_state(self.name(), state, 4)?;
         self.state.copy_from_slice(state);
         self.ready = true;
         self.started = true;
@@ -299,7 +290,7 @@ impl Env for Cartpole {
     }
 
     fn observe_into(&self, obs: &mut [f32]) -> Result<()> {
-        super::check_obs(self.name(), obs, 4)?;
+        validate::check_buf(self.name(), obs, 4)?;
         self.write_obs(obs);
         Ok(())
     }

@@ -116,6 +116,7 @@
 use crate::env::{Action, Env, StepInfo};
 use crate::error::Result;
 use crate::space::Space;
+use crate::validate;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
@@ -301,7 +302,7 @@ impl DoublePendulum {
         let big = f32::INFINITY;
         DoublePendulum {
             state: [0.0; 4],
-            rng: super::rng_from_seed(0),
+            rng: validate::rng_from_seed(0),
             ready: false,
             obs_space: Space::boxed(
                 vec![-1.0, -1.0, -big, -1.0, -1.0, -big],
@@ -335,10 +336,7 @@ impl Env for DoublePendulum {
     }
 
     fn reset_into(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<()> {
-        super::check_obs(self.name(), obs, 6)?;
-        if let Some(seed) = seed {
-            self.rng = super::rng_from_seed(seed);
-        }
+        validate::begin_reset(self.name(), obs, 6, &mut self.rng, seed)?;
         let mut normal = |sd: f64| sd * self.rng.sample::<f64, _>(StandardNormal);
         let (th1, th2) = (normal(0.1), normal(0.1));
         let (w1, w2) = (normal(0.01), normal(0.01));
@@ -350,11 +348,7 @@ impl Env for DoublePendulum {
 
     fn step_into(&mut self, action: Action<'_>, obs: &mut [f32]) -> Result<StepInfo> {
         let name = self.name();
-        super::check_obs(name, obs, 6)?;
-        let a = super::continuous_action(name, action, 1)?;
-        if !self.ready {
-            return Err(super::needs_reset(name, false));
-        }
+        let a = validate::begin_task_step(name, obs, 6, action, 1, (self.ready, false))?;
         let u = TORQUE_MAX * super::clip_unit(a[0]);
         let before = self.state;
         for _ in 0..FRAME_SKIP {
@@ -363,11 +357,8 @@ impl Env for DoublePendulum {
         let reward = reward(&self.state);
         let mut out = [0.0f32; 6];
         self.write_obs(&mut out);
-        if let Err(e) = super::check_step(name, &self.state, &out, reward) {
-            self.state = before;
-            return Err(e);
-        }
-        obs.copy_from_slice(&out);
+        let checked = validate::check_step(name, &self.state, &out, reward);
+        validate::commit_step(checked, &out, obs, || self.state = before)?;
         Ok(StepInfo {
             reward,
             terminated: false,
@@ -380,14 +371,14 @@ impl Env for DoublePendulum {
     }
 
     fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        super::check_state(self.name(), state, 4)?;
+        validate::check_state(self.name(), state, 4)?;
         self.state.copy_from_slice(state);
         self.ready = true;
         Ok(())
     }
 
     fn observe_into(&self, obs: &mut [f32]) -> Result<()> {
-        super::check_obs(self.name(), obs, 6)?;
+        validate::check_buf(self.name(), obs, 6)?;
         self.write_obs(obs);
         Ok(())
     }

@@ -51,12 +51,13 @@
 
 pub use super::physics::RewardMode;
 use super::physics::{
-    capsule_mass_inertia, place_chain, wrap, Axis, BodyState, Episodic, JointSpec, LinkSpec,
-    ModelSpec, World,
+    actuate, capsule_mass_inertia, pay, place_chain, read_state, state_dim, wrap, write_state,
+    Axis, BodyState, Episodic, JointSpec, LinkSpec, ModelSpec, World,
 };
 use crate::env::{Action, Env, StepInfo};
 use crate::error::Result;
 use crate::space::Space;
+use crate::validate;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use std::f64::consts::PI;
@@ -95,7 +96,6 @@ pub const HOPPER_HORIZON: usize = 1000;
 pub const INIT_Z: f64 = 1.25;
 
 const N_LINKS: usize = 4;
-const BODY_DIM: usize = 6 * N_LINKS;
 const DENSITY: f64 = 1000.0;
 
 fn model() -> ModelSpec {
@@ -206,7 +206,7 @@ impl Hopper {
             bodies: [BodyState::default(); N_LINKS],
             mode,
             episodic: Episodic::new(HOPPER_HORIZON),
-            rng: super::rng_from_seed(0),
+            rng: validate::rng_from_seed(0),
             ready: false,
             started: false,
             obs_space: Space::uniform_box(11, f32::NEG_INFINITY, f32::INFINITY),
@@ -274,10 +274,7 @@ impl Hopper {
     }
 
     fn state_dim(&self) -> usize {
-        match self.mode {
-            RewardMode::Dense => BODY_DIM,
-            RewardMode::Episodic => BODY_DIM + 2,
-        }
+        state_dim(self.mode, N_LINKS)
     }
 }
 
@@ -298,10 +295,7 @@ impl Env for Hopper {
     }
 
     fn reset_into(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<()> {
-        super::check_obs(self.name(), obs, 11)?;
-        if let Some(seed) = seed {
-            self.rng = super::rng_from_seed(seed);
-        }
+        validate::begin_reset(self.name(), obs, 11, &mut self.rng, seed)?;
         let mut q = [0.0, INIT_Z, 0.0, 0.0, 0.0, 0.0];
         let mut v = [0.0; 6];
         for x in q.iter_mut().chain(v.iter_mut()) {
@@ -315,11 +309,7 @@ impl Env for Hopper {
 
     fn step_into(&mut self, action: Action<'_>, obs: &mut [f32]) -> Result<StepInfo> {
         let name = self.name();
-        super::check_obs(name, obs, 11)?;
-        let a = super::continuous_action(name, action, 3)?;
-        if !self.ready {
-            return Err(super::needs_reset(name, self.started));
-        }
+        let a = validate::begin_task_step(name, obs, 11, action, 3, (self.ready, self.started))?;
         let a = [
             super::clip_unit(a[0]),
             super::clip_unit(a[1]),
@@ -328,12 +318,10 @@ impl Env for Hopper {
         let x_before = self.bodies[0].x;
         let mut world = World::build(&self.spec, &self.bodies);
         for _ in 0..FRAME_SKIP {
-            for (j, joint) in self.spec.joints.iter().enumerate() {
+            actuate(&mut world, &self.spec, |j, joint, world| {
                 let rel_w = world.body(joint.child).w - world.body(joint.parent).w;
-                let tau = GEAR * a[j] - JOINT_DAMPING * rel_w;
-                world.apply(joint.child, [0.0, 0.0], tau);
-                world.apply(joint.parent, [0.0, 0.0], -tau);
-            }
+                GEAR * a[j] - JOINT_DAMPING * rel_w
+            });
             world.step();
         }
         let (prev, episodic) = (self.bodies, self.episodic);
@@ -343,17 +331,13 @@ impl Env for Hopper {
         let dense = (self.bodies[0].x - x_before) / dt + if healthy { HEALTHY_REWARD } else { 0.0 }
             - CTRL_COST * a.iter().map(|x| x * x).sum::<f64>();
         let terminated = !healthy;
-        let reward = match self.mode {
-            RewardMode::Dense => dense,
-            RewardMode::Episodic => self.episodic.step(dense, terminated),
-        };
+        let reward = pay(self.mode, &mut self.episodic, dense, terminated);
         let mut out = [0.0f32; 11];
         self.write_obs(&mut out);
-        if let Err(e) = super::check_step(name, &self.state(), &out, reward) {
-            (self.bodies, self.episodic) = (prev, episodic);
-            return Err(e);
-        }
-        obs.copy_from_slice(&out);
+        let checked = validate::check_step(name, &self.state(), &out, reward);
+        validate::commit_step(checked, &out, obs, || {
+            (self.bodies, self.episodic) = (prev, episodic)
+        })?;
         self.ready = !terminated;
         Ok(StepInfo {
             reward,
@@ -363,33 +347,19 @@ impl Env for Hopper {
     }
 
     fn state(&self) -> Vec<f64> {
-        let mut s = vec![0.0; self.state_dim()];
-        for (b, chunk) in self.bodies.iter().zip(s.chunks_mut(6)) {
-            b.to_slice(chunk);
-        }
-        if self.mode == RewardMode::Episodic {
-            s[BODY_DIM] = self.episodic.sum;
-            s[BODY_DIM + 1] = self.episodic.steps as f64;
-        }
-        s
+        write_state(&self.bodies, self.mode, &self.episodic)
     }
 
     fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        super::check_state(self.name(), state, self.state_dim())?;
-        for (b, chunk) in self.bodies.iter_mut().zip(state.chunks(6)) {
-            *b = BodyState::from_slice(chunk);
-        }
-        if self.mode == RewardMode::Episodic {
-            self.episodic.sum = state[BODY_DIM];
-            self.episodic.steps = state[BODY_DIM + 1].max(0.0) as usize;
-        }
+        validate::check_state(self.name(), state, self.state_dim())?;
+        read_state(state, self.mode, &mut self.bodies, &mut self.episodic);
         self.ready = true;
         self.started = true;
         Ok(())
     }
 
     fn observe_into(&self, obs: &mut [f32]) -> Result<()> {
-        super::check_obs(self.name(), obs, 11)?;
+        validate::check_buf(self.name(), obs, 11)?;
         self.write_obs(obs);
         Ok(())
     }

@@ -38,6 +38,7 @@
 use crate::env::{Action, Env, StepInfo};
 use crate::error::Result;
 use crate::space::Space;
+use crate::validate;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
@@ -198,7 +199,7 @@ impl TwoRouteMaze {
             reward,
             pos: START,
             route: Route::None,
-            rng: super::rng_from_seed(0),
+            rng: validate::rng_from_seed(0),
             ready: false,
             started: false,
             obs_space: Space::boxed(
@@ -249,10 +250,7 @@ impl Env for TwoRouteMaze {
     }
 
     fn reset_into(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<()> {
-        super::check_obs(self.name(), obs, 2)?;
-        if let Some(seed) = seed {
-            self.rng = super::rng_from_seed(seed);
-        }
+        validate::begin_reset(self.name(), obs, 2, &mut self.rng, seed)?;
         let dx = self.rng.random_range(-START_NOISE..START_NOISE);
         let dy = self.rng.random_range(-START_NOISE..START_NOISE);
         self.pos = [START[0] + dx, START[1] + dy];
@@ -265,11 +263,7 @@ impl Env for TwoRouteMaze {
 
     fn step_into(&mut self, action: Action<'_>, obs: &mut [f32]) -> Result<StepInfo> {
         let name = self.name();
-        super::check_obs(name, obs, 2)?;
-        let a = super::continuous_action(name, action, 2)?;
-        if !self.ready {
-            return Err(super::needs_reset(name, self.started));
-        }
+        let a = validate::begin_task_step(name, obs, 2, action, 2, (self.ready, self.started))?;
         let d = [
             MAX_STEP * super::clip_unit(a[0]),
             MAX_STEP * super::clip_unit(a[1]),
@@ -284,11 +278,8 @@ impl Env for TwoRouteMaze {
         self.pos = pos;
         let mut out = [0.0f32; 2];
         self.write_obs(&mut out);
-        if let Err(e) = super::check_step(name, &self.pos, &out, reward) {
-            self.pos = old;
-            return Err(e);
-        }
-        obs.copy_from_slice(&out);
+        let checked = validate::check_step(name, &self.pos, &out, reward);
+        validate::commit_step(checked, &out, obs, || self.pos = old)?;
         let c = corridor(self.pos);
         if c != Route::None {
             self.route = c;
@@ -309,7 +300,7 @@ impl Env for TwoRouteMaze {
     /// new position. A position inside a wall or outside the arena is accepted
     /// (tests may need it) and the next move leaves it by the blocking rule.
     fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        super::check_state(self.name(), state, 2)?;
+        validate::check_state(self.name(), state, 2)?;
         self.pos = [state[0], state[1]];
         self.route = corridor(self.pos);
         self.ready = true;
@@ -318,7 +309,7 @@ impl Env for TwoRouteMaze {
     }
 
     fn observe_into(&self, obs: &mut [f32]) -> Result<()> {
-        super::check_obs(self.name(), obs, 2)?;
+        validate::check_buf(self.name(), obs, 2)?;
         self.write_obs(obs);
         Ok(())
     }

@@ -20,6 +20,7 @@
 use crate::env::{Action, Env, StepInfo};
 use crate::error::Result;
 use crate::space::Space;
+use crate::validate;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
@@ -107,7 +108,7 @@ impl MultiGoal {
         let b = BOUND as f32;
         MultiGoal {
             pos: [0.0; 2],
-            rng: super::rng_from_seed(0),
+            rng: validate::rng_from_seed(0),
             ready: false,
             started: false,
             obs_space: Space::uniform_box(2, -b, b),
@@ -146,10 +147,7 @@ impl Env for MultiGoal {
     }
 
     fn reset_into(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<()> {
-        super::check_obs(self.name(), obs, 2)?;
-        if let Some(seed) = seed {
-            self.rng = super::rng_from_seed(seed);
-        }
+        validate::begin_reset(self.name(), obs, 2, &mut self.rng, seed)?;
         let x: f64 = self.rng.sample(StandardNormal);
         let y: f64 = self.rng.sample(StandardNormal);
         self.pos = [INIT_STD * x, INIT_STD * y];
@@ -161,22 +159,15 @@ impl Env for MultiGoal {
 
     fn step_into(&mut self, action: Action<'_>, obs: &mut [f32]) -> Result<StepInfo> {
         let name = self.name();
-        super::check_obs(name, obs, 2)?;
-        let a = super::continuous_action(name, action, 2)?;
-        if !self.ready {
-            return Err(super::needs_reset(name, self.started));
-        }
+        let a = validate::begin_task_step(name, obs, 2, action, 2, (self.ready, self.started))?;
         let a = [f64::from(a[0]), f64::from(a[1])];
         let reward = reward(self.pos, a);
         let before = self.pos;
         self.pos = transition(before, a);
         let mut out = [0.0f32; 2];
         self.write_obs(&mut out);
-        if let Err(e) = super::check_step(name, &self.pos, &out, reward) {
-            self.pos = before;
-            return Err(e);
-        }
-        obs.copy_from_slice(&out);
+        let checked = validate::check_step(name, &self.pos, &out, reward);
+        validate::commit_step(checked, &out, obs, || self.pos = before)?;
         let terminated = goal_at(self.pos).is_some();
         self.ready = !terminated;
         Ok(StepInfo {
@@ -191,7 +182,7 @@ impl Env for MultiGoal {
     }
 
     fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        super::check_state(self.name(), state, 2)?;
+        validate::check_state(self.name(), state, 2)?;
         self.pos = [state[0], state[1]];
         self.ready = true;
         self.started = true;
@@ -199,7 +190,7 @@ impl Env for MultiGoal {
     }
 
     fn observe_into(&self, obs: &mut [f32]) -> Result<()> {
-        super::check_obs(self.name(), obs, 2)?;
+        validate::check_buf(self.name(), obs, 2)?;
         self.write_obs(obs);
         Ok(())
     }

@@ -390,6 +390,69 @@ pub enum RewardMode {
     Episodic,
 }
 
+/// The per-step reward under `mode`: `dense` itself, or the episodic
+/// variant's running total in `episodic`.
+pub(crate) fn pay(mode: RewardMode, episodic: &mut Episodic, dense: f64, terminated: bool) -> f64 {
+    match mode {
+        RewardMode::Dense => dense,
+        RewardMode::Episodic => episodic.step(dense, terminated),
+    }
+}
+
+/// Length of a rapier task's state: `[x, y, angle, vx, vy, w]` per body,
+/// then `[reward sum so far, steps since reset]` when episodic.
+pub(crate) fn state_dim(mode: RewardMode, n_bodies: usize) -> usize {
+    match mode {
+        RewardMode::Dense => 6 * n_bodies,
+        RewardMode::Episodic => 6 * n_bodies + 2,
+    }
+}
+
+/// A rapier task's state (see [`state_dim`]).
+pub(crate) fn write_state(bodies: &[BodyState], mode: RewardMode, episodic: &Episodic) -> Vec<f64> {
+    let body_dim = 6 * bodies.len();
+    let mut s = vec![0.0; state_dim(mode, bodies.len())];
+    for (b, chunk) in bodies.iter().zip(s.chunks_mut(6)) {
+        b.to_slice(chunk);
+    }
+    if mode == RewardMode::Episodic {
+        s[body_dim] = episodic.sum;
+        s[body_dim + 1] = episodic.steps as f64;
+    }
+    s
+}
+
+/// Reads a rapier task's state (already checked to be [`state_dim`] long).
+pub(crate) fn read_state(
+    state: &[f64],
+    mode: RewardMode,
+    bodies: &mut [BodyState],
+    episodic: &mut Episodic,
+) {
+    let body_dim = 6 * bodies.len();
+    for (b, chunk) in bodies.iter_mut().zip(state.chunks(6)) {
+        *b = BodyState::from_slice(chunk);
+    }
+    if mode == RewardMode::Episodic {
+        episodic.sum = state[body_dim];
+        episodic.steps = state[body_dim + 1].max(0.0) as usize;
+    }
+}
+
+/// Applies each joint's actuation torque `tau(j, joint, world)` as equal and
+/// opposite torques on the two links joint `j` joins (child `+`, parent `-`).
+pub(crate) fn actuate(
+    world: &mut World,
+    spec: &ModelSpec,
+    tau: impl Fn(usize, &JointSpec, &World) -> f64,
+) {
+    for (j, joint) in spec.joints.iter().enumerate() {
+        let t = tau(j, joint, world);
+        world.apply(joint.child, [0.0, 0.0], t);
+        world.apply(joint.parent, [0.0, 0.0], -t);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

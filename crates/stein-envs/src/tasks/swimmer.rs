@@ -49,12 +49,13 @@
 
 pub use super::physics::RewardMode;
 use super::physics::{
-    capsule_mass_inertia, place_chain, wrap, Axis, BodyState, Episodic, JointSpec, LinkSpec,
-    ModelSpec, World,
+    actuate, capsule_mass_inertia, pay, place_chain, read_state, state_dim, wrap, write_state,
+    Axis, BodyState, Episodic, JointSpec, LinkSpec, ModelSpec, World,
 };
 use crate::env::{Action, Env, StepInfo};
 use crate::error::Result;
 use crate::space::Space;
+use crate::validate;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
@@ -86,7 +87,6 @@ pub const DRAG_TRANSVERSE: (f64, f64) = (0.4645, 388.95);
 pub const DRAG_YAW: (f64, f64) = (0.03761, 17.84);
 
 const N_LINKS: usize = 3;
-const BODY_DIM: usize = 6 * N_LINKS;
 
 /// The drag force (world frame) and torque on a link with state `s`.
 pub fn drag(angle: f64, v: [f64; 2], w: f64) -> ([f64; 2], f64) {
@@ -156,7 +156,7 @@ impl Swimmer {
             bodies: [BodyState::default(); N_LINKS],
             mode,
             episodic: Episodic::new(SWIMMER_HORIZON),
-            rng: super::rng_from_seed(0),
+            rng: validate::rng_from_seed(0),
             ready: false,
             obs_space: Space::uniform_box(8, f32::NEG_INFINITY, f32::INFINITY),
             act_space: Space::uniform_box(2, -1.0, 1.0),
@@ -226,10 +226,7 @@ impl Swimmer {
     }
 
     fn state_dim(&self) -> usize {
-        match self.mode {
-            RewardMode::Dense => BODY_DIM,
-            RewardMode::Episodic => BODY_DIM + 2,
-        }
+        state_dim(self.mode, N_LINKS)
     }
 }
 
@@ -250,10 +247,7 @@ impl Env for Swimmer {
     }
 
     fn reset_into(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<()> {
-        super::check_obs(self.name(), obs, 8)?;
-        if let Some(seed) = seed {
-            self.rng = super::rng_from_seed(seed);
-        }
+        validate::begin_reset(self.name(), obs, 8, &mut self.rng, seed)?;
         let mut u = [0.0; 10];
         for v in &mut u {
             *v = self.rng.random_range(-RESET_NOISE..RESET_NOISE);
@@ -283,11 +277,7 @@ impl Env for Swimmer {
 
     fn step_into(&mut self, action: Action<'_>, obs: &mut [f32]) -> Result<StepInfo> {
         let name = self.name();
-        super::check_obs(name, obs, 8)?;
-        let a = super::continuous_action(name, action, 2)?;
-        if !self.ready {
-            return Err(super::needs_reset(name, false));
-        }
+        let a = validate::begin_task_step(name, obs, 8, action, 2, (self.ready, false))?;
         let a = [super::clip_unit(a[0]), super::clip_unit(a[1])];
         let x_before = self.root_position()[0];
         let mut world = World::build(&self.spec, &self.bodies);
@@ -297,11 +287,7 @@ impl Env for Swimmer {
                 let (f, tau) = drag(s.angle, [s.vx, s.vy], s.w);
                 world.apply(i, f, tau);
             }
-            for (j, joint) in self.spec.joints.iter().enumerate() {
-                let tau = GEAR * a[j];
-                world.apply(joint.child, [0.0, 0.0], tau);
-                world.apply(joint.parent, [0.0, 0.0], -tau);
-            }
+            actuate(&mut world, &self.spec, |j, _, _| GEAR * a[j]);
             world.step();
         }
         let (prev, episodic) = (self.bodies, self.episodic);
@@ -309,17 +295,13 @@ impl Env for Swimmer {
         let dt = PHYSICS_DT * FRAME_SKIP as f64;
         let dense =
             (self.root_position()[0] - x_before) / dt - CTRL_COST * (a[0] * a[0] + a[1] * a[1]);
-        let reward = match self.mode {
-            RewardMode::Dense => dense,
-            RewardMode::Episodic => self.episodic.step(dense, false),
-        };
+        let reward = pay(self.mode, &mut self.episodic, dense, false);
         let mut out = [0.0f32; 8];
         self.write_obs(&mut out);
-        if let Err(e) = super::check_step(name, &self.state(), &out, reward) {
-            (self.bodies, self.episodic) = (prev, episodic);
-            return Err(e);
-        }
-        obs.copy_from_slice(&out);
+        let checked = validate::check_step(name, &self.state(), &out, reward);
+        validate::commit_step(checked, &out, obs, || {
+            (self.bodies, self.episodic) = (prev, episodic)
+        })?;
         Ok(StepInfo {
             reward,
             terminated: false,
@@ -328,32 +310,18 @@ impl Env for Swimmer {
     }
 
     fn state(&self) -> Vec<f64> {
-        let mut s = vec![0.0; self.state_dim()];
-        for (b, chunk) in self.bodies.iter().zip(s.chunks_mut(6)) {
-            b.to_slice(chunk);
-        }
-        if self.mode == RewardMode::Episodic {
-            s[BODY_DIM] = self.episodic.sum;
-            s[BODY_DIM + 1] = self.episodic.steps as f64;
-        }
-        s
+        write_state(&self.bodies, self.mode, &self.episodic)
     }
 
     fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        super::check_state(self.name(), state, self.state_dim())?;
-        for (b, chunk) in self.bodies.iter_mut().zip(state.chunks(6)) {
-            *b = BodyState::from_slice(chunk);
-        }
-        if self.mode == RewardMode::Episodic {
-            self.episodic.sum = state[BODY_DIM];
-            self.episodic.steps = state[BODY_DIM + 1].max(0.0) as usize;
-        }
+        validate::check_state(self.name(), state, self.state_dim())?;
+        read_state(state, self.mode, &mut self.bodies, &mut self.episodic);
         self.ready = true;
         Ok(())
     }
 
     fn observe_into(&self, obs: &mut [f32]) -> Result<()> {
-        super::check_obs(self.name(), obs, 8)?;
+        validate::check_buf(self.name(), obs, 8)?;
         self.write_obs(obs);
         Ok(())
     }
