@@ -129,13 +129,24 @@ impl Bandwidth {
             MedianPairs::Full => (n * n, n),
             MedianPairs::OffDiagonal => (n * (n - 1), 0),
         };
-        let med = median_by_rank(count, |r| {
-            if r < zeros {
-                0.0
-            } else {
-                select(upper, (r - zeros) / 2)
-            }
-        });
+        let ranks = middle_ranks(count);
+        let upper_ranks: Vec<usize> = ranks
+            .iter()
+            .filter(|&&r| r >= zeros)
+            .map(|&r| (r - zeros) / 2)
+            .collect();
+        let mut found = select_ranks(upper, &upper_ranks).into_iter();
+        let values: Vec<f64> = ranks
+            .iter()
+            .map(|&r| {
+                if r < zeros {
+                    0.0
+                } else {
+                    found.next().unwrap_or(0.0)
+                }
+            })
+            .collect();
+        let med = values.iter().sum::<f64>() / values.len() as f64;
         finish(m, med, n)
     }
 
@@ -154,7 +165,8 @@ impl Bandwidth {
             });
         }
         let count = all.len();
-        let med = median_by_rank(count, |r| select(|| all.iter().copied(), r));
+        let found = select_ranks(|| all.iter().copied(), &middle_ranks(count));
+        let med = found.iter().sum::<f64>() / found.len() as f64;
         finish(m, med, n_fixed)
     }
 }
@@ -187,22 +199,25 @@ fn finish(m: MedianHeuristic, med: f64, n: usize) -> Result<f64> {
     Ok(h)
 }
 
-/// numpy's median of a multiset of `count` values given a rank oracle: the middle
-/// value, or the mean of the two middle values when `count` is even.
-fn median_by_rank(count: usize, mut value_at: impl FnMut(usize) -> f64) -> f64 {
+/// The 0-based ranks whose mean is numpy's median of `count` values: the middle
+/// one, or the two middle ones when `count` is even.
+fn middle_ranks(count: usize) -> Vec<usize> {
     if count % 2 == 1 {
-        value_at(count / 2)
+        vec![count / 2]
     } else {
-        0.5 * (value_at(count / 2 - 1) + value_at(count / 2))
+        vec![count / 2 - 1, count / 2]
     }
 }
 
-/// The `k`-th smallest (0-based) of non-negative finite values, by selection:
-/// a histogram of the leading bits of the values' f64 bit patterns (monotone for
-/// non-negative floats) finds the bucket holding rank `k`, and only that bucket's
-/// values are gathered and partially ordered (`select_nth_unstable`). Two linear
-/// passes; no sort of all `n^2` values.
-fn select<T: Real, I: Iterator<Item = T>>(values: impl Fn() -> I, k: usize) -> f64 {
+/// The values at the given 0-based ranks among non-negative finite values, by
+/// selection: one histogram pass over the leading bits of the values' f64 bit
+/// patterns (monotone for non-negative floats) finds the bucket of each rank;
+/// each such bucket's values are gathered in one more pass and partially ordered
+/// (`select_nth_unstable`). No sort of all `n^2` values.
+fn select_ranks<T: Real, I: Iterator<Item = T>>(
+    values: impl Fn() -> I,
+    ranks: &[usize],
+) -> Vec<f64> {
     const BITS: u32 = 16;
     thread_local! {
         // Reused between calls: a fresh 256 KiB buffer would be mmapped and
@@ -210,23 +225,38 @@ fn select<T: Real, I: Iterator<Item = T>>(values: impl Fn() -> I, k: usize) -> f
         static HIST: std::cell::RefCell<Vec<u32>> = const { std::cell::RefCell::new(Vec::new()) };
     }
     let bucket = |v: T| (v.to_f64().to_bits() >> (64 - BITS)) as usize;
-    let (below, b) = HIST.with_borrow_mut(|hist| {
+    // (bucket, count of values in lower buckets) of each rank.
+    let located: Vec<(usize, usize)> = HIST.with_borrow_mut(|hist| {
         hist.clear();
         hist.resize(1 << BITS, 0);
         values().for_each(|v| hist[bucket(v)] += 1);
-        let (mut below, mut b) = (0usize, 0usize);
-        while below + hist[b] as usize <= k {
-            below += hist[b] as usize;
-            b += 1;
-        }
-        (below, b)
+        ranks
+            .iter()
+            .map(|&k| {
+                let (mut below, mut b) = (0usize, 0usize);
+                while below + hist[b] as usize <= k {
+                    below += hist[b] as usize;
+                    b += 1;
+                }
+                (b, below)
+            })
+            .collect()
     });
-    let mut gathered: Vec<f64> = values()
-        .filter(|&v| bucket(v) == b)
-        .map(|v| v.to_f64())
-        .collect();
-    let (_, kth, _) = gathered.select_nth_unstable_by(k - below, f64::total_cmp);
-    *kth
+    let (mut gathered_bucket, mut vals) = (usize::MAX, Vec::new());
+    ranks
+        .iter()
+        .zip(located)
+        .map(|(&k, (b, below))| {
+            if gathered_bucket != b {
+                vals = values()
+                    .filter(|&v| bucket(v) == b)
+                    .map(|v| v.to_f64())
+                    .collect();
+                gathered_bucket = b;
+            }
+            *vals.select_nth_unstable_by(k - below, f64::total_cmp).1
+        })
+        .collect()
 }
 
 #[cfg(test)]
