@@ -7,7 +7,11 @@
 //!   Stein kernels.
 //! * [`ops`] (`stein-ops`): SVGD, KSD, amortized SVGD, targets.
 //! * [`envs`] (`stein-envs`): Gymnasium-faithful environments and the papers' tasks.
+//! * [`nn`] (`stein-nn`): MLPs, particle ensembles, distributions, optimizers, buffers.
+//! * [`pg`] (`stein-pg`): rollouts, returns and GAE, REINFORCE, A2C and PPO.
 
 pub use stein_envs as envs;
 pub use stein_kernels as kernels;
+pub use stein_nn as nn;
 pub use stein_ops as ops;
+pub use stein_pg as pg;
