@@ -1,0 +1,476 @@
+//! The SVPG training step, readable top to bottom.
+//!
+//! Liu, Ramachandran, Liu & Peng 2017 (arXiv 1704.02399), Algorithm 1 and the
+//! update of section 3 (REFERENCES section 4): for `n` policy particles
+//! `theta_1..theta_n`,
+//!
+//! `phi(theta_i) = (1/n) sum_j [ k(theta_j, theta_i) (grad J(theta_j) / alpha
+//!                 + grad log q0(theta_j)) + grad_{theta_j} k(theta_j, theta_i) ]`,
+//!
+//! then `theta_i <- theta_i + eps phi(theta_i)` (Adam on `phi` as an ascent
+//! direction, per particle row). One iteration:
+//! 1. the temperature `alpha_t` from its schedule;
+//! 2. roll out all particles together (one forward per step for all of them);
+//! 3. the estimator's advantages and value targets;
+//! 4. for each epoch and minibatch (one of each for A2C and REINFORCE): every
+//!    particle's `grad J(theta_j)` as a row of `[n, P]` over the policy
+//!    parameters only, and the critic's gradient of its own loss, from one
+//!    backward;
+//! 5. the direction: SVPG's `phi` above with the kernel on the policy
+//!    parameters (the critic never enters it); Independent's `phi_i = grad
+//!    J(theta_i)`; Joint's the same with one agent;
+//! 6. Adam ascent on `phi`, Adam descent on the critic loss;
+//! 7. metrics: every particle's return, best and mean agent, bandwidth, mean
+//!    off-diagonal kernel value, SPS.
+
+use std::path::Path;
+use std::time::Instant;
+
+use candle_core::{Device, Tensor};
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use stein_envs::VecEnv;
+use stein_kernels::Rbf;
+use stein_nn::{clip_grad_norm_rows, row_norms, Adam};
+use stein_pg::{rollout_tensors, Agent, AgentOptim, Collector, EpisodeEnd, Losses, PolicyGradient};
+
+use crate::error::{Result, SvpgError};
+use crate::metrics::IterationCsv;
+use crate::params::{Method, Prior, ValidSvpgParams};
+use crate::repulsion::{KernelRepulsion, Repulsion, RepulsionInput, RepulsionTerms};
+
+/// `grad log q0(theta)` for every particle, `[n, P]`.
+pub fn prior_score(theta: &Tensor, prior: Prior) -> Result<Tensor> {
+    Ok(match prior {
+        Prior::Flat => theta.zeros_like()?,
+        Prior::Gaussian { std } => theta.affine(-1.0 / (std * std), 0.0)?,
+    })
+}
+
+/// SVPG's direction for particles `theta` `[n, P]` with policy gradients
+/// `grad_j` `[n, P]` (ascent directions of `J`) and the kernel `terms`:
+/// `phi = (1/n) [ K (G / alpha + grad log q0(theta)) + R ]` where
+/// `K[i][j] = k(theta_j, theta_i)` and `R[i] = sum_j grad_{theta_j} k(theta_j,
+/// theta_i)` (the update of section 3; the product with `K` is a matrix
+/// product over particles, element-wise in the parameters).
+pub fn svpg_direction(
+    theta: &Tensor,
+    grads: &Tensor,
+    terms: &RepulsionTerms,
+    alpha: f64,
+    prior: Prior,
+) -> Result<Tensor> {
+    let (n, p) = theta.dims2()?;
+    let shape_ok =
+        grads.dims() == [n, p] && terms.gram.dims() == [n, n] && terms.repulsion.dims() == [n, p];
+    if !shape_ok {
+        return Err(SvpgError::Shape {
+            context: "svpg_direction",
+            expected: format!("theta/grads/repulsion [{n}, {p}], gram [{n}, {n}]"),
+            got: format!(
+                "grads {:?}, gram {:?}, repulsion {:?}",
+                grads.dims(),
+                terms.gram.dims(),
+                terms.repulsion.dims()
+            ),
+        });
+    }
+    if !(alpha.is_finite() && alpha > 0.0) {
+        return Err(SvpgError::InvalidParam {
+            name: "alpha",
+            reason: format!("must be positive and finite, got {alpha}"),
+        });
+    }
+    let scores = (grads.affine(1.0 / alpha, 0.0)? + prior_score(theta, prior)?)?;
+    let driving = terms.gram.matmul(&scores.to_dtype(terms.gram.dtype())?)?;
+    let phi = (driving + &terms.repulsion)?.affine(1.0 / n as f64, 0.0)?;
+    Ok(phi.to_dtype(theta.dtype())?)
+}
+
+/// What one iteration reports.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IterationStats {
+    /// 0-based iteration.
+    pub iteration: usize,
+    /// Env steps so far (all copies).
+    pub global_step: usize,
+    pub alpha: f64,
+    /// Each agent's return: the mean of its episodes that ended this iteration,
+    /// else its previous value (NaN before its first episode).
+    pub returns: Vec<f64>,
+    /// Best and mean over the agents with a return (NaN if none).
+    pub best_return: f64,
+    pub mean_return: f64,
+    /// Episodes that ended this iteration.
+    pub episodes: usize,
+    /// Kernel bandwidth and mean off-diagonal kernel value (NaN and 0 without a
+    /// kernel: Independent, Joint).
+    pub bandwidth: f64,
+    pub mean_kernel: f64,
+    /// Means over minibatches and particles.
+    pub policy_loss: f64,
+    pub value_loss: f64,
+    pub entropy: f64,
+    /// Mean per-particle norm of `grad J` (before clipping) and of `phi`.
+    pub grad_norm: f64,
+    pub phi_norm: f64,
+    /// Env steps per second of this iteration.
+    pub sps: f64,
+}
+
+/// SVPG (or one of its baselines) over estimator `E` with repulsion `R`.
+#[derive(Debug)]
+pub struct Svpg<E: PolicyGradient, R: Repulsion = KernelRepulsion<Rbf>> {
+    params: ValidSvpgParams,
+    est: E,
+    repulsion: R,
+    agent: Agent,
+    opt: AgentOptim,
+    collector: Collector,
+    rng: ChaCha8Rng,
+    iteration: usize,
+    returns: Vec<f64>,
+    episodes: Vec<EpisodeEnd>,
+}
+
+impl<E: PolicyGradient> Svpg<E> {
+    /// SVPG with the RBF kernel of `params.bandwidth` on the registered env
+    /// `env_name`, everything drawn from `seed`.
+    pub fn new(env_name: &str, params: &ValidSvpgParams, est: E, seed: u64) -> Result<Self> {
+        let rbf = Rbf::new(params.get().bandwidth)?;
+        Self::with_repulsion(env_name, params, est, KernelRepulsion::new(rbf), seed)
+    }
+}
+
+impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
+    /// As [`Svpg::new`] with another repulsion.
+    pub fn with_repulsion(
+        env_name: &str,
+        params: &ValidSvpgParams,
+        est: E,
+        repulsion: R,
+        seed: u64,
+    ) -> Result<Self> {
+        let venv = VecEnv::make(env_name, params.agents() * params.envs_per_agent())?;
+        Self::on_vec_env(venv, params, est, repulsion, seed)
+    }
+
+    /// On a vector env the caller built (wrappers, a rayon pool); it must hold
+    /// `params.agents() * params.envs_per_agent()` copies.
+    pub fn on_vec_env(
+        venv: VecEnv,
+        params: &ValidSvpgParams,
+        est: E,
+        repulsion: R,
+        seed: u64,
+    ) -> Result<Self> {
+        let p = params.get();
+        let dev = Device::Cpu;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut spec = p.agent.clone();
+        spec.critic = spec.critic || est.needs_critic();
+        let (obs_dim, space) = (venv.obs_dim(), venv.action_space().clone());
+        let n = params.agents();
+        let agent = Agent::new(&spec, obs_dim, &space, n, &mut rng, &dev)?;
+        let opt = AgentOptim {
+            actor: Adam::new(agent.actor.var(), p.policy_adam.check()?)?,
+            critic: match &agent.critic {
+                Some(c) => Some(Adam::new(c.var(), p.critic_adam.check()?)?),
+                None => None,
+            },
+        };
+        let collector = Collector::from_vec_env(venv, n, params.envs_per_agent(), seed, &dev)?;
+        Ok(Self {
+            params: params.clone(),
+            est,
+            repulsion,
+            agent,
+            opt,
+            collector,
+            rng,
+            iteration: 0,
+            returns: vec![f64::NAN; n],
+            episodes: Vec::new(),
+        })
+    }
+
+    pub fn agent(&self) -> &Agent {
+        &self.agent
+    }
+
+    pub fn optimizer(&self) -> &AgentOptim {
+        &self.opt
+    }
+
+    pub fn params(&self) -> &ValidSvpgParams {
+        &self.params
+    }
+
+    /// Iterations done.
+    pub fn iteration(&self) -> usize {
+        self.iteration
+    }
+
+    /// Env steps so far.
+    pub fn global_step(&self) -> usize {
+        self.collector.global_step()
+    }
+
+    /// Every training episode that has ended.
+    pub fn episodes(&self) -> &[EpisodeEnd] {
+        &self.episodes
+    }
+
+    /// The repulsion's terms on the current policy parameters (only the actor's
+    /// `[n, P]`: the critic never enters the kernel).
+    pub fn kernel_terms(&mut self) -> Result<RepulsionTerms> {
+        let theta = self.agent.actor.params().detach();
+        self.repulsion.terms(&RepulsionInput {
+            policy_params: &theta,
+            rollout: None,
+        })
+    }
+
+    /// One iteration (see the module docs).
+    pub fn step(&mut self) -> Result<IterationStats> {
+        let t0 = Instant::now();
+        let step0 = self.collector.global_step();
+        let p = self.params.get().clone();
+        let n = self.agent.n();
+
+        // 1. The temperature.
+        let alpha = p.alpha.at(self.iteration);
+
+        // 2. Roll out all particles together.
+        let rollout = self
+            .collector
+            .collect(&self.agent, p.num_steps, &mut self.rng)?;
+
+        // 3. Advantages and value targets.
+        let full = rollout_tensors(&self.agent, &self.est, &rollout)?;
+        let m = full.rows()?;
+        let k = self.est.minibatches().clamp(1, m.max(1));
+        let mut idx: Vec<u32> = (0..m as u32).collect();
+
+        let mut acc = Accum::default();
+        let (mut bandwidth, mut mean_kernel) = (f64::NAN, 0.0);
+        for _ in 0..self.est.epochs() {
+            if k > 1 {
+                idx.shuffle(&mut self.rng);
+            }
+            for j in 0..k {
+                let batch = if k == 1 {
+                    full.clone()
+                } else {
+                    let (lo, hi) = (j * m / k, (j + 1) * m / k);
+                    let t = Tensor::from_slice(&idx[lo..hi], hi - lo, self.agent.actor.device())?;
+                    full.select(&t)?
+                };
+
+                // 4. Every particle's grad J (policy parameters only) and the
+                //    critic's own gradient, from one backward.
+                let out = self.agent.evaluate(&batch.obs, &batch.actions)?;
+                let losses = self.est.loss(&batch.batch, &out)?;
+                acc.add(&losses)?;
+                let (grad_j, critic_grad) = self.gradients(&losses)?;
+                let grad_j = self.clip(grad_j, &mut acc)?;
+
+                // 5. The direction.
+                let theta = self.agent.actor.params().detach();
+                let phi = match p.method {
+                    Method::Svpg => {
+                        let terms = self.repulsion.terms(&RepulsionInput {
+                            policy_params: &theta,
+                            rollout: Some(&rollout),
+                        })?;
+                        bandwidth = terms.bandwidth;
+                        mean_kernel = terms.mean_kernel;
+                        svpg_direction(&theta, &grad_j, &terms, alpha, p.prior)?
+                    }
+                    Method::Independent | Method::Joint => grad_j,
+                };
+                let phi_norms = row_norms(&[&phi])?.to_vec1::<f32>()?;
+                if let Some(i) = phi_norms.iter().position(|x| !x.is_finite()) {
+                    return Err(SvpgError::NonFinite(format!(
+                        "SVPG direction of particle {i} at iteration {}",
+                        self.iteration
+                    )));
+                }
+                acc.phi_norm += mean(&phi_norms);
+
+                // 6. Adam ascent on phi; the critic descends its own loss.
+                self.opt.actor.step(self.agent.actor.var(), &phi.neg()?)?;
+                if let (Some(c), Some(adam), Some(g)) =
+                    (&self.agent.critic, &mut self.opt.critic, critic_grad)
+                {
+                    let g = match p.max_grad_norm {
+                        Some(mx) => clip_grad_norm_rows(&[&g], mx)?.0.remove(0),
+                        None => g,
+                    };
+                    adam.step(c.var(), &g)?;
+                }
+                acc.count += 1;
+            }
+        }
+
+        // 7. Metrics.
+        let mut sums = vec![(0.0, 0usize); n];
+        for e in &rollout.episodes {
+            if let Some(s) = sums.get_mut(e.particle) {
+                s.0 += e.ret;
+                s.1 += 1;
+            }
+        }
+        for (r, (s, c)) in self.returns.iter_mut().zip(&sums) {
+            if *c > 0 {
+                *r = s / *c as f64;
+            }
+        }
+        self.episodes.extend_from_slice(&rollout.episodes);
+        let seen: Vec<f64> = self
+            .returns
+            .iter()
+            .copied()
+            .filter(|r| r.is_finite())
+            .collect();
+        let (best_return, mean_return) = if seen.is_empty() {
+            (f64::NAN, f64::NAN)
+        } else {
+            (
+                seen.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+                seen.iter().sum::<f64>() / seen.len() as f64,
+            )
+        };
+        let c = acc.count.max(1) as f64;
+        let global_step = self.collector.global_step();
+        let stats = IterationStats {
+            iteration: self.iteration,
+            global_step,
+            alpha,
+            returns: self.returns.clone(),
+            best_return,
+            mean_return,
+            episodes: rollout.episodes.len(),
+            bandwidth,
+            mean_kernel,
+            policy_loss: acc.policy_loss / c,
+            value_loss: acc.value_loss / c,
+            entropy: acc.entropy / c,
+            grad_norm: acc.grad_norm / c,
+            phi_norm: acc.phi_norm / c,
+            sps: (global_step - step0) as f64 / t0.elapsed().as_secs_f64().max(1e-9),
+        };
+        self.iteration += 1;
+        Ok(stats)
+    }
+
+    /// `iterations` iterations, each row written (and flushed) to `csv` if given.
+    pub fn run(&mut self, iterations: usize, csv: Option<&Path>) -> Result<Vec<IterationStats>> {
+        let mut sink = match csv {
+            Some(path) => Some(IterationCsv::create(path, self.agent.n())?),
+            None => None,
+        };
+        let mut out = Vec::with_capacity(iterations);
+        for _ in 0..iterations {
+            let s = self.step()?;
+            if let Some(w) = &mut sink {
+                w.write(&s)?;
+            }
+            out.push(s);
+        }
+        Ok(out)
+    }
+
+    /// Mean return of `episodes` test episodes per agent (see
+    /// [`stein_pg::evaluate`]).
+    pub fn evaluate(
+        &self,
+        env_name: &str,
+        episodes: usize,
+        seed: u64,
+        deterministic: bool,
+    ) -> Result<Vec<f64>> {
+        Ok(stein_pg::evaluate(
+            &self.agent,
+            env_name,
+            episodes,
+            seed,
+            deterministic,
+        )?)
+    }
+
+    /// The ascent direction of `J` for the actor `[n, P]` and the descent
+    /// gradient of the critic's loss `[n, P_v]`.
+    fn gradients(&self, losses: &Losses) -> Result<(Tensor, Option<Tensor>)> {
+        let tot = losses.total.to_scalar::<f32>()?;
+        if !tot.is_finite() {
+            return Err(SvpgError::NonFinite(format!(
+                "{} loss ({tot}) at iteration {}",
+                self.est.name(),
+                self.iteration
+            )));
+        }
+        let grads = losses.total.backward()?;
+        let actor = self.agent.actor.params();
+        let ga = match grads.get(actor) {
+            Some(g) => g.neg()?,
+            None => actor.zeros_like()?,
+        };
+        let gc = match &self.agent.critic {
+            Some(c) => Some(match grads.get(c.params()) {
+                Some(g) => g.clone(),
+                None => c.params().zeros_like()?,
+            }),
+            None => None,
+        };
+        Ok((ga.detach(), gc.map(|g| g.detach())))
+    }
+
+    fn clip(&self, g: Tensor, acc: &mut Accum) -> Result<Tensor> {
+        let (g, norms) = match self.params.get().max_grad_norm {
+            Some(mx) => {
+                let (mut c, norms) = clip_grad_norm_rows(&[&g], mx)?;
+                (c.remove(0), norms)
+            }
+            None => {
+                let norms = row_norms(&[&g])?.to_vec1::<f32>()?;
+                (g, norms)
+            }
+        };
+        if let Some(i) = norms.iter().position(|x| !x.is_finite()) {
+            return Err(SvpgError::NonFinite(format!(
+                "policy gradient of particle {i} at iteration {}",
+                self.iteration
+            )));
+        }
+        acc.grad_norm += mean(&norms);
+        Ok(g)
+    }
+}
+
+fn mean(x: &[f32]) -> f64 {
+    x.iter().map(|v| *v as f64).sum::<f64>() / x.len().max(1) as f64
+}
+
+#[derive(Debug, Default)]
+struct Accum {
+    policy_loss: f64,
+    value_loss: f64,
+    entropy: f64,
+    grad_norm: f64,
+    phi_norm: f64,
+    count: usize,
+}
+
+impl Accum {
+    fn add(&mut self, l: &Losses) -> Result<()> {
+        let m = |t: &Tensor| -> Result<f64> { Ok(t.mean_all()?.to_scalar::<f32>()? as f64) };
+        self.policy_loss += m(&l.policy)?;
+        self.entropy += m(&l.entropy)?;
+        if let Some(v) = &l.value {
+            self.value_loss += m(v)?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,34 @@
+//! Stein variational policy gradient (Liu, Ramachandran, Liu & Peng 2017,
+//! arXiv 1704.02399) over any [`stein_pg::PolicyGradient`] and any particle
+//! [`Repulsion`].
+//!
+//! * [`params`]: [`SvpgParams`] with the paper's defaults and their sources,
+//!   checked into [`ValidSvpgParams`]; the [`Method`] (SVPG, or the paper's
+//!   Independent and Joint baselines, all from the same code path), the
+//!   temperature schedule, the bandwidth strategy, the [`Prior`].
+//! * [`algorithm`]: [`Svpg`], the training step readable top to bottom, and the
+//!   pure [`svpg_direction`].
+//! * [`repulsion`]: the [`Repulsion`] trait (kernel matrix and repulsive term of
+//!   the flat policy parameters), [`KernelRepulsion`] over a stein-kernels
+//!   kernel (RBF by default), [`NoInteraction`].
+//! * [`metrics`]: one CSV row per iteration.
+//!
+//! Only the policy parameters get the Stein update; critics train on their own
+//! losses and never enter the kernel.
+
+pub mod algorithm;
+pub mod error;
+pub mod metrics;
+pub mod params;
+pub mod repulsion;
+
+pub use algorithm::{prior_score, svpg_direction, IterationStats, Svpg};
+pub use error::{Result, SvpgError};
+pub use metrics::IterationCsv;
+pub use params::{Method, Prior, SvpgParams, ValidSvpgParams};
+pub use repulsion::{KernelRepulsion, NoInteraction, Repulsion, RepulsionInput, RepulsionTerms};
+
+/// The README's example, compiled (and run) as a doctest.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

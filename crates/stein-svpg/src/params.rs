@@ -1,0 +1,200 @@
+//! Hyperparameters with the paper's defaults and their sources, checked when
+//! built (`SvpgParams::check() -> Result<ValidSvpgParams>`).
+//!
+//! Source: Liu, Ramachandran, Liu & Peng 2017, "Stein Variational Policy
+//! Gradient" (arXiv 1704.02399), section 5 and REFERENCES section 4: alpha = 10,
+//! n = 16 agents, m = 10,000 samples per agent per iteration, Adam, a Gaussian
+//! MLP policy 100-50-25 tanh with a state-independent log-std, the RBF kernel on
+//! the flattened policy parameters with `h = med / log(n + 1)`. Where the paper
+//! is silent (learning rates, the critic's architecture) the values are ours and
+//! say so.
+
+use stein_kernels::Bandwidth;
+use stein_nn::{Activation, AdamParams};
+use stein_ops::Schedule;
+use stein_pg::AgentSpec;
+
+use crate::error::{Result, SvpgError};
+
+fn bad<T>(name: &'static str, reason: impl Into<String>) -> Result<T> {
+    Err(SvpgError::InvalidParam {
+        name,
+        reason: reason.into(),
+    })
+}
+
+/// Which of the paper's three methods to run; all share one code path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Method {
+    /// `n` particles moved by the SVGD direction (the paper's method).
+    #[default]
+    Svpg,
+    /// `n` agents with no interaction: `phi_i = grad J(theta_i)`, ordinary
+    /// gradient ascent (the paper's "Independent" baseline).
+    Independent,
+    /// One agent with `n * m` samples per iteration (the paper's "Joint").
+    Joint,
+}
+
+impl Method {
+    /// Short name for reports (`"svpg"`, `"independent"`, `"joint"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Svpg => "svpg",
+            Method::Independent => "independent",
+            Method::Joint => "joint",
+        }
+    }
+}
+
+/// The prior `q0` over policy parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Prior {
+    /// `grad log q0 = 0` (the paper's default).
+    #[default]
+    Flat,
+    /// `q0 = N(0, std^2 I)`: `grad log q0(theta) = -theta / std^2`.
+    Gaussian { std: f64 },
+}
+
+/// SVPG's settings (see the module docs for the sources).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SvpgParams {
+    pub method: Method,
+    /// Particles (agents) `n`; Joint runs one agent with all their samples.
+    pub num_particles: usize,
+    /// Env copies per particle `E`.
+    pub num_envs: usize,
+    /// Steps per copy per iteration `T`; `m = E * T` samples per particle.
+    pub num_steps: usize,
+    /// Temperature `alpha` of the driving term `grad J / alpha` over
+    /// iterations (paper: 10; annealing suggested, the authors' code has linear
+    /// and log-linear schedules, off by default).
+    pub alpha: Schedule,
+    /// Bandwidth of the RBF kernel on the flattened policy parameters (default
+    /// the paper's `med / log(n + 1)`; the authors' code uses scale 0.5).
+    pub bandwidth: Bandwidth,
+    pub prior: Prior,
+    /// Adam on the SVGD direction (ascent). Paper: Adam; lr not stated, ours.
+    pub policy_adam: AdamParams,
+    /// Adam on the critic's own loss (ours).
+    pub critic_adam: AdamParams,
+    /// Per-particle L2 clip of the policy gradient (before the kernel) and,
+    /// separately, of the critic gradient. Paper: none.
+    pub max_grad_norm: Option<f64>,
+    /// Actor and critic architecture.
+    pub agent: AgentSpec,
+}
+
+impl Default for SvpgParams {
+    /// The paper's settings (16 agents x 10,000 samples, alpha 10, 100-50-25
+    /// tanh Gaussian policy); `num_envs` x `num_steps` = 20 x 500 is our split
+    /// of the 10,000 samples (500 is the paper's maximum trajectory length).
+    fn default() -> Self {
+        Self {
+            method: Method::Svpg,
+            num_particles: 16,
+            num_envs: 20,
+            num_steps: 500,
+            alpha: Schedule::Constant(10.0),
+            bandwidth: Bandwidth::default(),
+            prior: Prior::Flat,
+            policy_adam: AdamParams::with_lr(1e-3),
+            critic_adam: AdamParams::with_lr(1e-3),
+            max_grad_norm: None,
+            agent: AgentSpec {
+                actor_hidden: vec![100, 50, 25],
+                critic_hidden: vec![100, 50, 25],
+                activation: Activation::Tanh,
+                critic: false,
+                log_std_init: 0.0,
+                actor_output_gain: 0.01,
+            },
+        }
+    }
+}
+
+impl SvpgParams {
+    /// Small settings for cartpole balancing (ours, for tests and examples):
+    /// 4 particles x 8 copies x 5 steps, 64-64 tanh, Adam 7e-4 (SB3's A2C
+    /// rate), gradient clip 0.5 as SB3's A2C.
+    pub fn small() -> Self {
+        Self {
+            num_particles: 4,
+            num_envs: 8,
+            num_steps: 5,
+            policy_adam: AdamParams {
+                lr: 7e-4,
+                eps: 1e-5,
+                ..AdamParams::default()
+            },
+            critic_adam: AdamParams {
+                lr: 7e-4,
+                eps: 1e-5,
+                ..AdamParams::default()
+            },
+            max_grad_norm: Some(0.5),
+            agent: AgentSpec::default(),
+            ..Self::default()
+        }
+    }
+
+    /// Checks every setting.
+    pub fn check(&self) -> Result<ValidSvpgParams> {
+        if self.num_particles == 0 || self.num_envs == 0 || self.num_steps == 0 {
+            return bad("num_particles/num_envs/num_steps", "must be positive");
+        }
+        if self.method == Method::Svpg && self.num_particles < 2 {
+            return bad("num_particles", "SVPG needs at least 2 particles");
+        }
+        self.alpha.validate("alpha", true)?;
+        self.bandwidth.validate()?;
+        if let Prior::Gaussian { std } = self.prior {
+            if !(std.is_finite() && std > 0.0) {
+                return bad("prior", format!("Gaussian std must be positive, got {std}"));
+            }
+        }
+        self.policy_adam.check()?;
+        self.critic_adam.check()?;
+        if let Some(m) = self.max_grad_norm {
+            if !(m.is_finite() && m > 0.0) {
+                return bad("max_grad_norm", format!("must be positive, got {m}"));
+            }
+        }
+        if !self.agent.log_std_init.is_finite() || !self.agent.actor_output_gain.is_finite() {
+            return bad("agent", "log_std_init and actor_output_gain must be finite");
+        }
+        Ok(ValidSvpgParams(self.clone()))
+    }
+}
+
+/// Validated [`SvpgParams`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValidSvpgParams(SvpgParams);
+
+impl ValidSvpgParams {
+    pub fn get(&self) -> &SvpgParams {
+        &self.0
+    }
+
+    /// Agents in the ensemble: 1 for Joint, else `num_particles`.
+    pub fn agents(&self) -> usize {
+        match self.0.method {
+            Method::Joint => 1,
+            _ => self.0.num_particles,
+        }
+    }
+
+    /// Env copies per agent: Joint's one agent gets every particle's copies.
+    pub fn envs_per_agent(&self) -> usize {
+        match self.0.method {
+            Method::Joint => self.0.num_envs * self.0.num_particles,
+            _ => self.0.num_envs,
+        }
+    }
+
+    /// Env steps per iteration (the same for all three methods).
+    pub fn steps_per_iteration(&self) -> usize {
+        self.0.num_particles * self.0.num_envs * self.0.num_steps
+    }
+}

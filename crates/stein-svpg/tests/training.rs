@@ -1,0 +1,180 @@
+//! SVPG training: the critic stays out of the kernel, the baselines come from
+//! the same code, runs are reproducible, and a small run learns.
+
+use std::time::Instant;
+
+use stein_kernels::{Bandwidth, Rbf};
+use stein_ops::Schedule;
+use stein_pg::{A2cParams, ReinforceParams};
+use stein_svpg::{KernelRepulsion, Method, Svpg, SvpgParams};
+
+fn bits(v: &[f64]) -> Vec<u64> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+fn a2c() -> stein_pg::ValidA2cParams {
+    A2cParams::default().check().unwrap()
+}
+
+fn small(method: Method) -> SvpgParams {
+    SvpgParams {
+        method,
+        ..SvpgParams::small()
+    }
+}
+
+#[test]
+fn critic_never_enters_the_kernel() {
+    let params = small(Method::Svpg).check().unwrap();
+    let mut svpg = Svpg::new("CartPole-v1", &params, a2c(), 0).unwrap();
+    svpg.run(2, None).unwrap();
+    let before = svpg.kernel_terms().unwrap();
+    let critic = svpg.agent().critic.clone().unwrap();
+    let flat: Vec<f32> = critic
+        .to_flat()
+        .unwrap()
+        .iter()
+        .map(|v| v * 3.0 + 1.0)
+        .collect();
+    critic.set_flat(&flat).unwrap();
+    let after = svpg.kernel_terms().unwrap();
+    assert_eq!(
+        before.gram.to_vec2::<f32>().unwrap(),
+        after.gram.to_vec2::<f32>().unwrap()
+    );
+    assert_eq!(
+        before.repulsion.to_vec2::<f32>().unwrap(),
+        after.repulsion.to_vec2::<f32>().unwrap()
+    );
+    assert_eq!(before.bandwidth, after.bandwidth);
+    // ...while the actor does.
+    let actor = svpg.agent().actor.clone();
+    let mut a = actor.to_flat().unwrap();
+    a[0] += 1.0;
+    actor.set_flat(&a).unwrap();
+    let moved = svpg.kernel_terms().unwrap();
+    assert_ne!(
+        before.gram.to_vec2::<f32>().unwrap(),
+        moved.gram.to_vec2::<f32>().unwrap()
+    );
+    // The repulsion's particles are exactly the actor's [n, P] rows.
+    assert_eq!(moved.repulsion.dims(), actor.params().dims());
+}
+
+#[test]
+fn vanishing_kernel_reduces_to_independent() {
+    // A vanishing bandwidth makes K = I and the repulsion 0; with alpha = 1/n
+    // the direction is exactly grad J, so SVPG and Independent take the same
+    // Adam steps on the same rollouts, bit for bit.
+    let mut p = small(Method::Svpg);
+    p.alpha = Schedule::Constant(1.0 / p.num_particles as f64);
+    let svpg_params = p.check().unwrap();
+    let rep = KernelRepulsion::new(Rbf::new(Bandwidth::Fixed(1e-30)).unwrap());
+    let mut svpg = Svpg::with_repulsion("CartPole-v1", &svpg_params, a2c(), rep, 5).unwrap();
+    let ind_params = small(Method::Independent).check().unwrap();
+    let mut ind = Svpg::new("CartPole-v1", &ind_params, a2c(), 5).unwrap();
+    for _ in 0..10 {
+        let a = svpg.step().unwrap();
+        let b = ind.step().unwrap();
+        assert_eq!(bits(&a.returns), bits(&b.returns));
+        assert_eq!(a.mean_kernel, 0.0);
+    }
+    assert_eq!(
+        svpg.agent().actor.to_flat().unwrap(),
+        ind.agent().actor.to_flat().unwrap()
+    );
+}
+
+#[test]
+fn same_seed_same_run() {
+    let params = small(Method::Svpg).check().unwrap();
+    let run = |seed| {
+        let mut s = Svpg::new("CartPole-v1", &params, a2c(), seed).unwrap();
+        let h = s.run(8, None).unwrap();
+        let rows: Vec<_> = h
+            .iter()
+            .map(|r| {
+                (
+                    bits(&r.returns),
+                    bits(&[r.bandwidth, r.mean_kernel, r.policy_loss, r.phi_norm]),
+                )
+            })
+            .collect();
+        (rows, s.agent().actor.to_flat().unwrap())
+    };
+    let (a, pa) = run(1);
+    let (b, pb) = run(1);
+    let (_, pc) = run(2);
+    assert_eq!(a, b);
+    assert_eq!(pa, pb);
+    assert_ne!(pa, pc);
+}
+
+#[test]
+fn baselines_share_the_budget() {
+    let reinforce = ReinforceParams::default().check().unwrap();
+    for method in [Method::Svpg, Method::Independent, Method::Joint] {
+        let params = small(method).check().unwrap();
+        let mut s = Svpg::new("CartPole-v1", &params, reinforce.clone(), 0).unwrap();
+        let stats = s.step().unwrap();
+        assert_eq!(stats.global_step, params.steps_per_iteration());
+        let agents = if method == Method::Joint { 1 } else { 4 };
+        assert_eq!(s.agent().n(), agents);
+        assert_eq!(stats.returns.len(), agents);
+        assert_eq!(stats.bandwidth.is_finite(), method == Method::Svpg);
+    }
+}
+
+#[test]
+fn bad_params_are_errors() {
+    let mut p = small(Method::Svpg);
+    p.num_particles = 1;
+    assert!(p.check().is_err());
+    p.method = Method::Independent;
+    assert!(p.check().is_ok());
+    let mut p = small(Method::Svpg);
+    p.alpha = Schedule::Constant(0.0);
+    assert!(p.check().is_err());
+    let mut p = small(Method::Svpg);
+    p.prior = stein_svpg::Prior::Gaussian { std: -1.0 };
+    assert!(p.check().is_err());
+    let mut p = small(Method::Svpg);
+    p.max_grad_norm = Some(f64::NAN);
+    assert!(p.check().is_err());
+    let params = small(Method::Svpg).check().unwrap();
+    assert!(Svpg::new("NoSuchEnv-v0", &params, a2c(), 0).is_err());
+}
+
+#[test]
+fn svpg_a2c_learns_cartpole() {
+    let t0 = Instant::now();
+    let params = small(Method::Svpg).check().unwrap();
+    let mut svpg = Svpg::new("CartPole-v1", &params, a2c(), 0).unwrap();
+    let dir = std::env::temp_dir().join(format!("stein-svpg-learn-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("metrics.csv");
+    let history = svpg.run(400, Some(&csv)).unwrap();
+    let first = &history[20];
+    let best = history
+        .iter()
+        .map(|s| s.best_return)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let last = history.last().unwrap();
+    eprintln!(
+        "start best {:.1}; best-agent return over the run {best:.1}; last best {:.1} mean {:.1}; \
+         bandwidth {:.3} mean kernel {:.3}; {} steps in {:.1} s",
+        first.best_return,
+        last.best_return,
+        last.mean_return,
+        last.bandwidth,
+        last.mean_kernel,
+        last.global_step,
+        t0.elapsed().as_secs_f64()
+    );
+    assert!(best > 150.0, "best agent only reached {best}");
+    assert!(last.mean_kernel > 0.0 && last.mean_kernel < 1.0);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(text.lines().count(), 401);
+    assert!(text.starts_with("iteration,global_step,alpha,best_return"));
+    std::fs::remove_dir_all(&dir).ok();
+}
