@@ -227,6 +227,65 @@ fn sq_dist<T: Real>(a: &[T], b: &[T]) -> T {
     s
 }
 
+/// From this many dimensions on, squared distances come from one matrix product
+/// (`||y||^2 + ||x||^2 - 2 y.x`, gemm); below it the direct differences are
+/// cheaper and exact.
+const GEMM_DIMS: usize = 32;
+
+/// `sq[i * m + j] = ||y_i - x_j||^2` for `n` rows of `y` and `m` rows of `x`.
+fn squared_distances<T: Real>(
+    x: &[T],
+    y: &[T],
+    d: usize,
+    self_form: bool,
+    parallel: bool,
+) -> Result<Vec<T>> {
+    let (m, n) = (x.len() / d, y.len() / d);
+    if d >= GEMM_DIMS {
+        let dev = Device::Cpu;
+        let xt = Tensor::from_slice(x, (m, d), &dev)?;
+        let yt = Tensor::from_slice(y, (n, d), &dev)?;
+        let dots = yt.matmul(&xt.t()?)?.flatten_all()?.to_vec1::<T>()?;
+        let norm = |v: &[T]| -> Vec<T> {
+            v.chunks(d)
+                .map(|r| r.iter().fold(T::zero(), |a, &b| a + b * b))
+                .collect()
+        };
+        let (nx, ny) = (norm(x), norm(y));
+        let two = T::from_f64(2.0);
+        let mut sq = dots;
+        for_each_row(&mut sq, m, parallel, |i, row| {
+            for (j, v) in row.iter_mut().enumerate() {
+                // Rounding can leave a tiny negative; a distance is never below 0.
+                let r = ny[i] + nx[j] - two * *v;
+                *v = if r > T::zero() { r } else { T::zero() };
+            }
+            if self_form {
+                row[i] = T::zero();
+            }
+        });
+        return Ok(sq);
+    }
+    // x transposed ([d][m]) so that the inner loop runs over j and vectorises.
+    let mut xt = vec![T::zero(); m * d];
+    for j in 0..m {
+        for a in 0..d {
+            xt[a * m + j] = x[j * d + a];
+        }
+    }
+    let mut sq = vec![T::zero(); n * m];
+    for_each_row(&mut sq, m, parallel, |i, row| {
+        for a in 0..d {
+            let yia = y[i * d + a];
+            for (v, &xa) in row.iter_mut().zip(&xt[a * m..(a + 1) * m]) {
+                let t = yia - xa;
+                *v += t * t;
+            }
+        }
+    });
+    Ok(sq)
+}
+
 /// One batch element's Gram matrix, slope matrix (empty for RBF), row sums of
 /// the slopes, mean kernel value, and bandwidth.
 struct Block<T> {
@@ -249,23 +308,7 @@ fn radial_block<T: Real, P: RadialProfile>(
 ) -> Result<Block<T>> {
     let (m, n) = (x.len() / d, y.len() / d);
     let parallel = n * m * d >= PARALLEL_WORK;
-    // x transposed ([d][m]) so that the inner loop runs over j and vectorises.
-    let mut xt = vec![T::zero(); m * d];
-    for j in 0..m {
-        for a in 0..d {
-            xt[a * m + j] = x[j * d + a];
-        }
-    }
-    let mut sq = vec![T::zero(); n * m];
-    for_each_row(&mut sq, m, parallel, |i, row| {
-        for a in 0..d {
-            let yia = y[i * d + a];
-            for (v, &xa) in row.iter_mut().zip(&xt[a * m..(a + 1) * m]) {
-                let t = yia - xa;
-                *v += t * t;
-            }
-        }
-    });
+    let mut sq = squared_distances(x, y, d, self_form, parallel)?;
     let h = match p.bandwidth() {
         Bandwidth::Fixed(h) => p.bandwidth().validate().map(|_| *h)?,
         bw if self_form => bw.from_self_distances(n, &sq)?,
@@ -277,44 +320,33 @@ fn radial_block<T: Real, P: RadialProfile>(
     } else {
         vec![T::zero(); n * m]
     };
-    // `sq` becomes the Gram matrix in place.
-    let fill = |(g, s): (&mut [T], &mut [T])| {
+    // `sq` becomes the Gram matrix in place; each row also returns its sums of
+    // kernel values and of slopes (in the same pass, while the row is in cache).
+    let sum = |r: &[T]| r.iter().fold(T::zero(), |a, &b| a + b);
+    let fill = |(g, s): (&mut [T], &mut [T])| -> (T, T) {
         g.iter_mut().for_each(|v| *v *= inv_h);
         p.fill_row(g, s);
+        let gs = sum(g);
+        (gs, if s.is_empty() { gs } else { sum(s) })
     };
-    if slope.is_empty() {
-        let rows = sq.chunks_mut(m).map(|g| (g, &mut [][..]));
-        if parallel {
-            rows.collect::<Vec<_>>().into_par_iter().for_each(fill);
-        } else {
-            rows.for_each(fill);
-        }
+    let rows: Vec<(&mut [T], &mut [T])> = if slope.is_empty() {
+        sq.chunks_mut(m).map(|g| (g, &mut [][..])).collect()
     } else {
-        let rows = sq.chunks_mut(m).zip(slope.chunks_mut(m));
-        if parallel {
-            rows.collect::<Vec<_>>().into_par_iter().for_each(fill);
-        } else {
-            rows.for_each(fill);
-        }
-    }
-    let rowsum = |v: &[T]| -> Vec<T> {
-        v.chunks(m)
-            .map(|r| r.iter().fold(T::zero(), |a, &b| a + b))
-            .collect()
+        sq.chunks_mut(m).zip(slope.chunks_mut(m)).collect()
     };
-    let gram_rowsum = rowsum(&sq);
-    let total: f64 = gram_rowsum.iter().map(|v| v.to_f64()).sum();
+    let sums: Vec<(T, T)> = if parallel {
+        rows.into_par_iter().map(fill).collect()
+    } else {
+        rows.into_iter().map(fill).collect()
+    };
+    let total: f64 = sums.iter().map(|(g, _)| g.to_f64()).sum();
     let mean_value = if self_form && n > 1 {
         let diag: f64 = (0..n).map(|i| sq[i * n + i].to_f64()).sum();
         (total - diag) / (n * (n - 1)) as f64
     } else {
         total / (n * m) as f64
     };
-    let slope_rowsum = if P::SLOPE_IS_VALUE {
-        gram_rowsum
-    } else {
-        rowsum(&slope)
-    };
+    let slope_rowsum = sums.into_iter().map(|(_, w)| w).collect();
     Ok(Block {
         gram: sq,
         slope,

@@ -244,3 +244,44 @@ fn bad_inputs_are_typed_errors() {
     assert!(Imq::new(1.0, 0.5, Bandwidth::median()).is_err());
     assert!(Imq::new(-1.0, -0.5, Bandwidth::median()).is_err());
 }
+
+/// Wide particles take the matrix-product path for distances; it must agree with
+/// the pointwise kernel and its finite-difference gradient too.
+#[test]
+fn wide_particles_match_the_pointwise_kernel() {
+    let (n, d) = (12usize, 40usize);
+    let mut s = 7u64;
+    let x: Vec<f64> = (0..n * d)
+        .map(|_| {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        })
+        .collect();
+    for k in kernels(5.0) {
+        let km = k.evaluate(&tensor(&x, n, d)).unwrap();
+        let h = km.bandwidth[0];
+        let gram = km.gram.to_vec2::<f64>().unwrap();
+        let rep = km.repulsion.to_vec2::<f64>().unwrap();
+        for i in 0..n {
+            let xi = &x[i * d..(i + 1) * d];
+            let mut want = vec![0.0; d];
+            for j in 0..n {
+                let xj = &x[j * d..(j + 1) * d];
+                assert!(
+                    close(gram[i][j], k.value(xj, xi, h), 1e-3),
+                    "{} gram",
+                    k.name()
+                );
+                for (w, g) in want.iter_mut().zip(grad_first(k.as_ref(), xj, xi, h)) {
+                    *w += g;
+                }
+            }
+            let scale = want.iter().fold(1e-2f64, |m, v| m.max(v.abs()));
+            for a in 0..d {
+                assert!(close(rep[i][a], want[a], scale), "{} rep", k.name());
+            }
+        }
+    }
+}
