@@ -111,7 +111,7 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 /// Threads: the global rayon pool (which the kernels and environments use for
 /// work big enough to split) gets `STEINRL_THREADS` threads (default: every
-/// core), while candle's matmuls run on one thread. candle reads
+/// core), while candle's matmuls run on `STEINRL_CANDLE_THREADS` (default: one). candle reads
 /// `RAYON_NUM_THREADS` at every matmul and hands gemm to rayon unless it is 1;
 /// for the small networks here that hand-off costs more than the product
 /// (REFERENCES section 8; a BNN SVGD step measured 13.2 ms with the hand-off and
@@ -127,7 +127,10 @@ fn configure_threads() {
     let _ = rayon::ThreadPoolBuilder::new()
         .num_threads(cores)
         .build_global();
-    std::env::set_var("RAYON_NUM_THREADS", "1");
+    // `STEINRL_CANDLE_THREADS` overrides candle's one thread (large matmuls, e.g.
+    // SVGD on thousands of particles, can gain from more).
+    let candle = std::env::var("STEINRL_CANDLE_THREADS").unwrap_or_else(|_| "1".into());
+    std::env::set_var("RAYON_NUM_THREADS", candle);
 }
 
 fn main() -> ExitCode {
