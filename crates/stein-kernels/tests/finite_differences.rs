@@ -65,6 +65,43 @@ fn stein_fd(k: &dyn SteinKernel, x: &[f64], y: &[f64], sx: &[f64], sy: &[f64], h
     k.value(x, y, h) * dot(sx, sy) + dot(sx, &gy) + dot(sy, &gx) + trace
 }
 
+/// Checks `km` (between `fixed` and `updated` rows of `d` values) against the
+/// pointwise kernel and central differences of it; `Err` names the first mismatch.
+fn check_matrices(
+    k: &dyn SteinKernel,
+    km: &stein_kernels::KernelMatrices,
+    fixed: &[f64],
+    updated: &[f64],
+    d: usize,
+) -> Result<(), String> {
+    let h = km.bandwidth[0];
+    let gram = km.gram.to_vec2::<f64>().unwrap();
+    let rep = km.repulsion.to_vec2::<f64>().unwrap();
+    for (i, yi) in updated.chunks(d).enumerate() {
+        let mut want = vec![0.0; d];
+        for (j, xj) in fixed.chunks(d).enumerate() {
+            if !close(gram[i][j], k.value(xj, yi, h), 1e-3) {
+                return Err(format!("{} gram[{i}][{j}]", k.name()));
+            }
+            for (w, g) in want.iter_mut().zip(grad_first(k, xj, yi, h)) {
+                *w += g;
+            }
+        }
+        let scale = want.iter().fold(1e-2f64, |m, v| m.max(v.abs()));
+        for a in 0..d {
+            if !close(rep[i][a], want[a], scale) {
+                return Err(format!(
+                    "{} rep[{i}][{a}] = {} vs fd {}",
+                    k.name(),
+                    rep[i][a],
+                    want[a]
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 fn kernels(h: f64) -> Vec<Box<dyn SteinKernel>> {
     let off = Bandwidth::Median(MedianHeuristic {
         pairs: MedianPairs::OffDiagonal,
@@ -104,25 +141,7 @@ proptest! {
     fn gram_and_repulsion_match_finite_differences((n, d, x, _s, h) in points()) {
         for k in kernels(h) {
             let km = k.evaluate(&tensor(&x, n, d)).unwrap();
-            let hb = km.bandwidth[0];
-            let gram = km.gram.to_vec2::<f64>().unwrap();
-            let rep = km.repulsion.to_vec2::<f64>().unwrap();
-            for i in 0..n {
-                let xi = &x[i * d..(i + 1) * d];
-                let mut want = vec![0.0; d];
-                for j in 0..n {
-                    let xj = &x[j * d..(j + 1) * d];
-                    prop_assert!(close(gram[i][j], k.value(xj, xi, hb), 1e-3));
-                    for (w, g) in want.iter_mut().zip(grad_first(k.as_ref(), xj, xi, hb)) {
-                        *w += g;
-                    }
-                }
-                let scale = want.iter().fold(1e-2f64, |m, v| m.max(v.abs()));
-                for a in 0..d {
-                    prop_assert!(close(rep[i][a], want[a], scale),
-                        "{} rep[{i}][{a}] = {} vs fd {}", k.name(), rep[i][a], want[a]);
-                }
-            }
+            prop_assert_eq!(check_matrices(k.as_ref(), &km, &x, &x, d), Ok(()));
         }
     }
 
@@ -134,25 +153,8 @@ proptest! {
         let y: Vec<f64> = y.iter().chain(&x[..d]).map(|v| v * 0.7).collect();
         for k in kernels(h) {
             let km = k.cross(&tensor(&x, m, d), &tensor(&y, n_upd, d)).unwrap();
-            let hb = km.bandwidth[0];
             prop_assert_eq!(km.gram.dims(), &[n_upd, m]);
-            let gram = km.gram.to_vec2::<f64>().unwrap();
-            let rep = km.repulsion.to_vec2::<f64>().unwrap();
-            for i in 0..n_upd {
-                let yi = &y[i * d..(i + 1) * d];
-                let mut want = vec![0.0; d];
-                for j in 0..m {
-                    let xj = &x[j * d..(j + 1) * d];
-                    prop_assert!(close(gram[i][j], k.value(xj, yi, hb), 1e-3));
-                    for (w, g) in want.iter_mut().zip(grad_first(k.as_ref(), xj, yi, hb)) {
-                        *w += g;
-                    }
-                }
-                let scale = want.iter().fold(1e-2f64, |m, v| m.max(v.abs()));
-                for a in 0..d {
-                    prop_assert!(close(rep[i][a], want[a], scale));
-                }
-            }
+            prop_assert_eq!(check_matrices(k.as_ref(), &km, &x, &y, d), Ok(()));
         }
     }
 
@@ -261,27 +263,6 @@ fn wide_particles_match_the_pointwise_kernel() {
         .collect();
     for k in kernels(5.0) {
         let km = k.evaluate(&tensor(&x, n, d)).unwrap();
-        let h = km.bandwidth[0];
-        let gram = km.gram.to_vec2::<f64>().unwrap();
-        let rep = km.repulsion.to_vec2::<f64>().unwrap();
-        for i in 0..n {
-            let xi = &x[i * d..(i + 1) * d];
-            let mut want = vec![0.0; d];
-            for j in 0..n {
-                let xj = &x[j * d..(j + 1) * d];
-                assert!(
-                    close(gram[i][j], k.value(xj, xi, h), 1e-3),
-                    "{} gram",
-                    k.name()
-                );
-                for (w, g) in want.iter_mut().zip(grad_first(k.as_ref(), xj, xi, h)) {
-                    *w += g;
-                }
-            }
-            let scale = want.iter().fold(1e-2f64, |m, v| m.max(v.abs()));
-            for a in 0..d {
-                assert!(close(rep[i][a], want[a], scale), "{} rep", k.name());
-            }
-        }
+        assert_eq!(check_matrices(k.as_ref(), &km, &x, &x, d), Ok(()));
     }
 }

@@ -104,6 +104,43 @@ fn total(
 
 /// Vanilla policy-gradient surrogate `-mean(A * log pi)`, the value loss
 /// `coef * mean((V - R)^2)` and the mean entropy, each `[n]`.
+/// GAE advantages and returns of a rollout (A2C and PPO).
+fn gae_targets(r: &Rollout, gamma: f64, lambda: f64) -> Result<Targets> {
+    let (advantages, returns) = gae(
+        &r.rewards,
+        &r.values,
+        &r.next_values,
+        &r.terminated,
+        &r.truncated,
+        r.num_copies(),
+        gamma,
+        lambda,
+    )?;
+    Ok(Targets {
+        advantages,
+        returns,
+    })
+}
+
+/// The losses of an estimator without ratio clipping (REINFORCE, A2C).
+fn unclipped_losses(
+    policy: Tensor,
+    value: Option<Tensor>,
+    entropy: Tensor,
+    ent_coef: f64,
+    vf_coef: f64,
+) -> Result<Losses> {
+    let total = total(&policy, &entropy, value.as_ref(), ent_coef, vf_coef)?;
+    Ok(Losses {
+        policy,
+        value,
+        entropy,
+        total,
+        approx_kl: None,
+        clipfrac: None,
+    })
+}
+
 fn vanilla(
     batch: &Batch,
     out: &PolicyOutputs,
@@ -161,21 +198,7 @@ impl PolicyGradient for ValidReinforceParams {
         }
         let (policy, value, entropy) = vanilla(batch, out, self.0.normalize_advantage, true)?;
         let value = if self.0.baseline { value } else { None };
-        let total = total(
-            &policy,
-            &entropy,
-            value.as_ref(),
-            self.0.ent_coef,
-            self.0.vf_coef,
-        )?;
-        Ok(Losses {
-            policy,
-            value,
-            entropy,
-            total,
-            approx_kl: None,
-            clipfrac: None,
-        })
+        unclipped_losses(policy, value, entropy, self.0.ent_coef, self.0.vf_coef)
     }
 }
 
@@ -189,40 +212,13 @@ impl PolicyGradient for ValidA2cParams {
     /// GAE with the configured lambda (1: n-step returns `R_t`, advantages `R_t -
     /// V(s_t)`, Mnih et al. 2016, Algorithm S3).
     fn targets(&self, r: &Rollout) -> Result<Targets> {
-        let (advantages, returns) = gae(
-            &r.rewards,
-            &r.values,
-            &r.next_values,
-            &r.terminated,
-            &r.truncated,
-            r.num_copies(),
-            self.0.gamma,
-            self.0.gae_lambda,
-        )?;
-        Ok(Targets {
-            advantages,
-            returns,
-        })
+        gae_targets(r, self.0.gamma, self.0.gae_lambda)
     }
     /// `-mean(A log pi) - ent_coef H + vf_coef mean((R - V)^2)` (SB3's A2C loss).
     fn loss(&self, batch: &Batch, out: &PolicyOutputs) -> Result<Losses> {
         values_of(out, "A2C")?;
         let (policy, value, entropy) = vanilla(batch, out, self.0.normalize_advantage, false)?;
-        let total = total(
-            &policy,
-            &entropy,
-            value.as_ref(),
-            self.0.ent_coef,
-            self.0.vf_coef,
-        )?;
-        Ok(Losses {
-            policy,
-            value,
-            entropy,
-            total,
-            approx_kl: None,
-            clipfrac: None,
-        })
+        unclipped_losses(policy, value, entropy, self.0.ent_coef, self.0.vf_coef)
     }
 }
 
@@ -234,20 +230,7 @@ impl PolicyGradient for ValidPpoParams {
         true
     }
     fn targets(&self, r: &Rollout) -> Result<Targets> {
-        let (advantages, returns) = gae(
-            &r.rewards,
-            &r.values,
-            &r.next_values,
-            &r.terminated,
-            &r.truncated,
-            r.num_copies(),
-            self.0.gamma,
-            self.0.gae_lambda,
-        )?;
-        Ok(Targets {
-            advantages,
-            returns,
-        })
+        gae_targets(r, self.0.gamma, self.0.gae_lambda)
     }
     fn epochs(&self) -> usize {
         self.0.update_epochs
