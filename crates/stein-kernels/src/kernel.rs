@@ -217,16 +217,6 @@ fn for_each_row<T: Send>(
     }
 }
 
-#[inline]
-fn sq_dist<T: Real>(a: &[T], b: &[T]) -> T {
-    let mut s = T::zero();
-    for (p, q) in a.iter().zip(b) {
-        let t = *p - *q;
-        s += t * t;
-    }
-    s
-}
-
 /// From this many dimensions on, squared distances come from one matrix product
 /// (`||y||^2 + ||x||^2 - 2 y.x`, gemm); below it the direct differences are
 /// cheaper and exact.
@@ -481,15 +471,10 @@ impl<P: RadialProfile> SteinKernel for P {
         let mut hs = Vec::with_capacity(b);
         for k in 0..b {
             let (xb, sb) = (xs.block(k), ss.block(k));
-            let mut sq = vec![0.0; n * n];
-            for i in 0..n {
-                for j in 0..n {
-                    sq[i * n + j] = sq_dist(&xb[i * d..(i + 1) * d], &xb[j * d..(j + 1) * d]);
-                }
-            }
+            let parallel = n * n * d >= PARALLEL_WORK;
+            let sq = squared_distances(xb, xb, d, true, parallel)?;
             let h = self.bandwidth().from_self_distances(n, &sq)?;
             let mut block = vec![0.0; n * n];
-            let parallel = n * n * d >= PARALLEL_WORK;
             for_each_row(&mut block, n, parallel, |i, row| {
                 let (xi, si) = (&xb[i * d..(i + 1) * d], &sb[i * d..(i + 1) * d]);
                 for (j, v) in row.iter_mut().enumerate() {
