@@ -149,6 +149,11 @@ impl Collector {
         self.global_step
     }
 
+    /// Sets the step counter (a run resumed from a checkpoint).
+    pub fn set_global_step(&mut self, steps: usize) {
+        self.global_step = steps;
+    }
+
     fn obs_tensor(&self, obs: &[f32]) -> Result<Tensor> {
         Ok(Tensor::from_slice(
             obs,

@@ -28,16 +28,16 @@ use std::time::Instant;
 
 use candle_core::{Device, Tensor};
 use rand::seq::SliceRandom;
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use stein_envs::VecEnv;
 use stein_kernels::Rbf;
 use stein_nn::{clip_grad_norm_rows, row_norms, Adam};
-use stein_pg::{rollout_tensors, Agent, AgentOptim, Collector, EpisodeEnd, Losses, PolicyGradient};
+use stein_pg::{rollout_tensors, Agent, AgentOptim, Collector, Losses, PolicyGradient};
 
 use crate::error::{Result, SvpgError};
 use crate::metrics::IterationCsv;
-use crate::params::{Method, Prior, ValidSvpgParams};
+use crate::params::{Method, Prior, Sampling, ValidSvpgParams};
 use crate::repulsion::{KernelRepulsion, Repulsion, RepulsionInput, RepulsionTerms};
 
 /// `grad log q0(theta)` for every particle, `[n, P]`.
@@ -122,16 +122,17 @@ pub struct IterationStats {
 /// SVPG (or one of its baselines) over estimator `E` with repulsion `R`.
 #[derive(Debug)]
 pub struct Svpg<E: PolicyGradient, R: Repulsion = KernelRepulsion<Rbf>> {
-    params: ValidSvpgParams,
-    est: E,
-    repulsion: R,
-    agent: Agent,
-    opt: AgentOptim,
-    collector: Collector,
-    rng: ChaCha8Rng,
-    iteration: usize,
-    returns: Vec<f64>,
-    episodes: Vec<EpisodeEnd>,
+    pub(crate) params: ValidSvpgParams,
+    pub(crate) est: E,
+    pub(crate) repulsion: R,
+    pub(crate) agent: Agent,
+    pub(crate) opt: AgentOptim,
+    pub(crate) collector: Collector,
+    pub(crate) rng: ChaCha8Rng,
+    /// Every iteration's stats so far (`history.len()` iterations done).
+    pub(crate) history: Vec<IterationStats>,
+    /// Each agent's latest return (NaN before its first episode).
+    pub(crate) returns: Vec<f64>,
 }
 
 impl<E: PolicyGradient> Svpg<E> {
@@ -189,9 +190,8 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
             opt,
             collector,
             rng,
-            iteration: 0,
+            history: Vec::new(),
             returns: vec![f64::NAN; n],
-            episodes: Vec::new(),
         })
     }
 
@@ -209,17 +209,18 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
 
     /// Iterations done.
     pub fn iteration(&self) -> usize {
-        self.iteration
+        self.history.len()
+    }
+
+    /// The stats of every iteration done (a resumed run's include those before
+    /// its checkpoint).
+    pub fn history(&self) -> &[IterationStats] {
+        &self.history
     }
 
     /// Env steps so far.
     pub fn global_step(&self) -> usize {
         self.collector.global_step()
-    }
-
-    /// Every training episode that has ended.
-    pub fn episodes(&self) -> &[EpisodeEnd] {
-        &self.episodes
     }
 
     /// The repulsion's terms on the current policy parameters (only the actor's
@@ -238,11 +239,17 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
         let step0 = self.collector.global_step();
         let p = self.params.get().clone();
         let n = self.agent.n();
+        let iteration = self.iteration();
 
         // 1. The temperature.
-        let alpha = p.alpha.at(self.iteration);
+        let alpha = p.alpha.at(iteration);
 
-        // 2. Roll out all particles together.
+        // 2. Roll out all particles together, from fresh episodes unless the
+        //    copies continue theirs.
+        if p.sampling == Sampling::FreshEpisodes {
+            let reset_seed: u64 = self.rng.random();
+            self.collector.vec_env_mut().reset(Some(reset_seed))?;
+        }
         let rollout = self
             .collector
             .collect(&self.agent, p.num_steps, &mut self.rng)?;
@@ -293,8 +300,7 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
                 let phi_norms = row_norms(&[&phi])?.to_vec1::<f32>()?;
                 if let Some(i) = phi_norms.iter().position(|x| !x.is_finite()) {
                     return Err(SvpgError::NonFinite(format!(
-                        "SVPG direction of particle {i} at iteration {}",
-                        self.iteration
+                        "SVPG direction of particle {i} at iteration {iteration}"
                     )));
                 }
                 acc.phi_norm += mean(&phi_norms);
@@ -327,7 +333,6 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
                 *r = s / *c as f64;
             }
         }
-        self.episodes.extend_from_slice(&rollout.episodes);
         let seen: Vec<f64> = self
             .returns
             .iter()
@@ -345,7 +350,7 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
         let c = acc.count.max(1) as f64;
         let global_step = self.collector.global_step();
         let stats = IterationStats {
-            iteration: self.iteration,
+            iteration,
             global_step,
             alpha,
             returns: self.returns.clone(),
@@ -361,7 +366,7 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
             phi_norm: acc.phi_norm / c,
             sps: (global_step - step0) as f64 / t0.elapsed().as_secs_f64().max(1e-9),
         };
-        self.iteration += 1;
+        self.history.push(stats.clone());
         Ok(stats)
     }
 
@@ -408,7 +413,7 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
             return Err(SvpgError::NonFinite(format!(
                 "{} loss ({tot}) at iteration {}",
                 self.est.name(),
-                self.iteration
+                self.iteration()
             )));
         }
         let grads = losses.total.backward()?;
@@ -441,7 +446,7 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
         if let Some(i) = norms.iter().position(|x| !x.is_finite()) {
             return Err(SvpgError::NonFinite(format!(
                 "policy gradient of particle {i} at iteration {}",
-                self.iteration
+                self.iteration()
             )));
         }
         acc.grad_norm += mean(&norms);

@@ -11,12 +11,15 @@
 //! * [`repulsion`]: the [`Repulsion`] trait (kernel matrix and repulsive term of
 //!   the flat policy parameters), [`KernelRepulsion`] over a stein-kernels
 //!   kernel (RBF by default), [`NoInteraction`].
+//! * [`checkpoint`]: save a run, resume it bit for bit
+//!   ([`Svpg::run_resumable`]).
 //! * [`metrics`]: one CSV row per iteration.
 //!
 //! Only the policy parameters get the Stein update; critics train on their own
 //! losses and never enter the kernel.
 
 pub mod algorithm;
+pub mod checkpoint;
 pub mod error;
 pub mod metrics;
 pub mod params;
@@ -25,7 +28,7 @@ pub mod repulsion;
 pub use algorithm::{prior_score, svpg_direction, IterationStats, Svpg};
 pub use error::{Result, SvpgError};
 pub use metrics::IterationCsv;
-pub use params::{Method, Prior, SvpgParams, ValidSvpgParams};
+pub use params::{Method, Prior, Sampling, SvpgParams, ValidSvpgParams};
 pub use repulsion::{KernelRepulsion, NoInteraction, Repulsion, RepulsionInput, RepulsionTerms};
 
 /// The README's example, compiled (and run) as a doctest.

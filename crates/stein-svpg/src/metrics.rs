@@ -12,6 +12,73 @@ use crate::error::{Result, SvpgError};
 pub const COLUMNS: &str = "iteration,global_step,alpha,best_return,mean_return,episodes,\
 bandwidth,mean_kernel,policy_loss,value_loss,entropy,grad_norm,phi_norm,SPS";
 
+/// Numbers of [`IterationStats`] before the returns, in [`COLUMNS`]' order.
+const FIXED: usize = 14;
+
+impl IterationStats {
+    /// The stats as one row of numbers in [`COLUMNS`]' order followed by the
+    /// returns (exact: counts stay below 2^53, NaN survives).
+    pub fn to_row(&self) -> Vec<f64> {
+        let mut row = vec![
+            self.iteration as f64,
+            self.global_step as f64,
+            self.alpha,
+            self.best_return,
+            self.mean_return,
+            self.episodes as f64,
+            self.bandwidth,
+            self.mean_kernel,
+            self.policy_loss,
+            self.value_loss,
+            self.entropy,
+            self.grad_norm,
+            self.phi_norm,
+            self.sps,
+        ];
+        debug_assert_eq!(row.len(), FIXED);
+        row.extend_from_slice(&self.returns);
+        row
+    }
+
+    /// The inverse of [`IterationStats::to_row`] for `n` agents.
+    pub fn from_row(row: &[f64], n: usize) -> Result<Self> {
+        if row.len() != FIXED + n {
+            return Err(SvpgError::Shape {
+                context: "IterationStats::from_row",
+                expected: format!("{} numbers", FIXED + n),
+                got: row.len().to_string(),
+            });
+        }
+        let count = |v: f64, name: &'static str| -> Result<usize> {
+            if v.is_finite() && v >= 0.0 && v.fract() == 0.0 {
+                Ok(v as usize)
+            } else {
+                Err(SvpgError::InvalidParam {
+                    name,
+                    reason: format!("a count, got {v}"),
+                })
+            }
+        };
+        Ok(Self {
+            iteration: count(row[0], "iteration")?,
+            global_step: count(row[1], "global_step")?,
+            alpha: row[2],
+            best_return: row[3],
+            mean_return: row[4],
+            episodes: count(row[5], "episodes")?,
+            bandwidth: row[6],
+            mean_kernel: row[7],
+            policy_loss: row[8],
+            value_loss: row[9],
+            entropy: row[10],
+            grad_norm: row[11],
+            phi_norm: row[12],
+            sps: row[13],
+            returns: row[FIXED..].to_vec(),
+        })
+    }
+}
+
 /// A CSV sink for [`IterationStats`].
 #[derive(Debug)]
 pub struct IterationCsv {
@@ -59,26 +126,7 @@ impl IterationCsv {
                 got: s.returns.len().to_string(),
             });
         }
-        let mut row = format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            s.iteration,
-            s.global_step,
-            s.alpha,
-            s.best_return,
-            s.mean_return,
-            s.episodes,
-            s.bandwidth,
-            s.mean_kernel,
-            s.policy_loss,
-            s.value_loss,
-            s.entropy,
-            s.grad_norm,
-            s.phi_norm,
-            s.sps
-        );
-        for r in &s.returns {
-            row.push_str(&format!(",{r}"));
-        }
-        self.line(&row)
+        let row: Vec<String> = s.to_row().iter().map(|v| v.to_string()).collect();
+        self.line(&row.join(","))
     }
 }

@@ -57,6 +57,22 @@ pub enum Prior {
     Gaussian { std: f64 },
 }
 
+/// How each iteration's samples are drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Sampling {
+    /// Every iteration resets all env copies (seeds drawn from the run's RNG)
+    /// and runs `num_steps` steps: rllab's batch sampler, which the paper used,
+    /// with `num_steps` the task's horizon. Between iterations the run's state
+    /// is the particles, the optimizers and the RNG, so a checkpoint holds all
+    /// of it and a resumed run is bit-identical to an uninterrupted one.
+    #[default]
+    FreshEpisodes,
+    /// Env copies run on across iterations (A2C-style n-step rollouts of
+    /// `num_steps` steps). Episodes in progress live inside the envs, which do
+    /// not snapshot, so such a run cannot be checkpointed.
+    Continuing,
+}
+
 /// SVPG's settings (see the module docs for the sources).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SvpgParams {
@@ -67,6 +83,8 @@ pub struct SvpgParams {
     pub num_envs: usize,
     /// Steps per copy per iteration `T`; `m = E * T` samples per particle.
     pub num_steps: usize,
+    /// Fresh episodes each iteration, or continuing env copies.
+    pub sampling: Sampling,
     /// Temperature `alpha` of the driving term `grad J / alpha` over
     /// iterations (paper: 10; annealing suggested, the authors' code has linear
     /// and log-linear schedules, off by default).
@@ -96,6 +114,7 @@ impl Default for SvpgParams {
             num_particles: 16,
             num_envs: 20,
             num_steps: 500,
+            sampling: Sampling::FreshEpisodes,
             alpha: Schedule::Constant(10.0),
             bandwidth: Bandwidth::default(),
             prior: Prior::Flat,
@@ -116,13 +135,14 @@ impl Default for SvpgParams {
 
 impl SvpgParams {
     /// Small settings for cartpole balancing (ours, for tests and examples):
-    /// 4 particles x 8 copies x 5 steps, 64-64 tanh, Adam 7e-4 (SB3's A2C
-    /// rate), gradient clip 0.5 as SB3's A2C.
+    /// 4 particles x 8 copies x 5 continuing steps, 64-64 tanh, Adam 7e-4
+    /// (SB3's A2C rate), gradient clip 0.5 as SB3's A2C.
     pub fn small() -> Self {
         Self {
             num_particles: 4,
             num_envs: 8,
             num_steps: 5,
+            sampling: Sampling::Continuing,
             policy_adam: AdamParams {
                 lr: 7e-4,
                 eps: 1e-5,

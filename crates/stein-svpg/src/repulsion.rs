@@ -10,6 +10,7 @@
 
 use candle_core::{DType, Tensor};
 use stein_kernels::{Kernel, Rbf};
+use stein_nn::Checkpoint;
 use stein_pg::Rollout;
 
 use crate::error::{Result, SvpgError};
@@ -44,6 +45,15 @@ pub trait Repulsion {
     fn name(&self) -> &'static str;
     /// The kernel terms of the particles in `input`.
     fn terms(&mut self, input: &RepulsionInput<'_>) -> Result<RepulsionTerms>;
+    /// Adds whatever the repulsion learns between iterations (an estimated
+    /// kernel's networks) to an SVPG checkpoint; closed-form kernels hold none.
+    fn save_state(&self, _checkpoint: &mut Checkpoint) -> Result<()> {
+        Ok(())
+    }
+    /// Restores what [`Repulsion::save_state`] wrote.
+    fn load_state(&mut self, _checkpoint: &Checkpoint) -> Result<()> {
+        Ok(())
+    }
 }
 
 /// A closed-form stein-kernels [`Kernel`] on the flattened policy parameters.
