@@ -97,6 +97,51 @@ impl ReplayBuffer {
         Ok(())
     }
 
+    /// Adds the buffer (its arrays, write position and length) to a checkpoint as
+    /// `{name}.obs`, `.actions`, `.rewards`, `.next_obs`, `.terminated` and
+    /// `.ring` (`[pos, len]`, f64), so an off-policy run can resume exactly.
+    pub fn save_to(&self, ck: &mut crate::Checkpoint, name: &str) -> Result<()> {
+        let dev = candle_core::Device::Cpu;
+        let (c, d, a) = (self.capacity, self.obs_dim, self.act_dim);
+        let t = |v: &[f32], w: usize| candle_core::Tensor::from_slice(v, (c, w), &dev);
+        ck.add_tensor(&format!("{name}.obs"), &t(&self.obs, d)?);
+        ck.add_tensor(&format!("{name}.actions"), &t(&self.actions, a)?);
+        ck.add_tensor(&format!("{name}.rewards"), &t(&self.rewards, 1)?);
+        ck.add_tensor(&format!("{name}.next_obs"), &t(&self.next_obs, d)?);
+        ck.add_tensor(&format!("{name}.terminated"), &t(&self.terminated, 1)?);
+        let ring = candle_core::Tensor::new(&[self.pos as f64, self.len as f64], &dev)?;
+        ck.add_tensor(&format!("{name}.ring"), &ring);
+        Ok(())
+    }
+
+    /// Restores what [`ReplayBuffer::save_to`] wrote into a buffer of the same
+    /// dimensions and capacity (another shape is [`NnError::CheckpointShape`]).
+    pub fn restore_from(&mut self, ck: &crate::Checkpoint, name: &str) -> Result<()> {
+        let (c, d, a) = (self.capacity, self.obs_dim, self.act_dim);
+        let read = |entry: &str, w: usize| -> Result<Vec<f32>> {
+            let t = ck.tensor_shaped(&format!("{name}.{entry}"), &[c, w])?;
+            Ok(t.flatten_all()?.to_vec1::<f32>()?)
+        };
+        let (obs, actions, rewards) = (read("obs", d)?, read("actions", a)?, read("rewards", 1)?);
+        let (next_obs, terminated) = (read("next_obs", d)?, read("terminated", 1)?);
+        let ring = ck.tensor_shaped(&format!("{name}.ring"), &[2])?;
+        let ring = ring.to_vec1::<f64>()?;
+        let (pos, len) = (ring[0] as usize, ring[1] as usize);
+        if pos >= c || len > c || ring.iter().any(|v| !v.is_finite() || *v < 0.0) {
+            return Err(NnError::InvalidParam {
+                name: "ReplayBuffer::restore_from",
+                reason: format!(
+                    "ring position {} / length {} outside capacity {c}",
+                    ring[0], ring[1]
+                ),
+            });
+        }
+        (self.obs, self.actions, self.rewards) = (obs, actions, rewards);
+        (self.next_obs, self.terminated) = (next_obs, terminated);
+        (self.pos, self.len) = (pos, len);
+        Ok(())
+    }
+
     /// `batch` transitions drawn uniformly with replacement.
     pub fn sample<R: Rng + ?Sized>(&self, batch: usize, rng: &mut R) -> Result<ReplaySample> {
         if self.len == 0 {

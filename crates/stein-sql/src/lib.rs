@@ -1,0 +1,43 @@
+//! Soft Q-learning (Haarnoja, Tang, Abbeel & Levine 2017, arXiv 1702.08165)
+//! with an amortized SVGD sampler, and DDPG on the same Q network and buffer.
+//!
+//! * [`params`]: [`SqlParams`] with two named presets, [`SqlParams::paper`] and
+//!   [`SqlParams::code`] (each value with its source), the multigoal settings,
+//!   [`DdpgParams`]; [`QParams`] is what both learners share.
+//! * [`algorithm`]: [`Sql`], the training step top to bottom: the soft value by
+//!   importance sampling, the soft Bellman step, the sampler's amortized SVGD step
+//!   ([`policy_direction`], [`sampler_step`]).
+//! * [`value`]: [`soft_value`] (logsumexp, stable for large Q).
+//! * [`nets`]: the Q network with its target ([`Critic`]), the sampler and the
+//!   deterministic actor ([`Policy`]).
+//! * [`ddpg`]: [`Ddpg`], the paper's unimodal baseline.
+//! * [`train`]: the off-policy loop: replay buffer, evaluation rollouts,
+//!   metrics CSV, checkpoints and exact resume.
+//!
+//! Built on stein-kernels (the cross-form RBF kernel with the median bandwidth),
+//! stein-ops (the SVGD direction and the amortized surrogate), stein-nn (MLPs,
+//! Adam, the replay buffer, checkpoints) and stein-envs.
+
+pub mod algorithm;
+pub mod ddpg;
+pub mod error;
+pub mod nets;
+pub mod params;
+pub mod train;
+pub mod value;
+
+pub use algorithm::{grad_log_p, policy_direction, sampler_step, sql_kernel, Sql, SqlStats};
+pub use ddpg::{Ddpg, DdpgStats};
+pub use error::{Result, SqlError};
+pub use nets::{ActionValue, BellmanStats, Critic, Policy};
+pub use params::{DdpgParams, QParams, SqlParams, TargetUpdate, ValidDdpgParams, ValidSqlParams};
+pub use train::{
+    env_dims, episode_seed, evaluate, train, EvalEpisode, EvalOptions, EvalPoint, Learner,
+    RunConfig, TrainReport,
+};
+pub use value::{logsumexp_last, soft_value, uniform_actions};
+
+/// The README's example, compiled (and run) as a doctest.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;
