@@ -10,10 +10,13 @@
 //! * [`nn`] (`stein-nn`): MLPs, particle ensembles, distributions, optimizers, buffers.
 //! * [`pg`] (`stein-pg`): rollouts, returns and GAE, REINFORCE, A2C and PPO.
 //! * [`sql`] (`stein-sql`): soft Q-learning with an amortized SVGD sampler, and DDPG.
+//! * [`sidp`] (`stein-sidp`): self-imitation (divergence minimisation over PPO, SIL
+//!   over A2C) and SVPG with the Jensen-Shannon kernel.
 
 pub use stein_envs as envs;
 pub use stein_kernels as kernels;
 pub use stein_nn as nn;
 pub use stein_ops as ops;
 pub use stein_pg as pg;
+pub use stein_sidp as sidp;
 pub use stein_sql as sql;

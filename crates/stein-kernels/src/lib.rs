@@ -23,10 +23,12 @@
 
 pub mod bandwidth;
 pub mod error;
+pub mod js;
 pub mod kernel;
 pub mod real;
 
 pub use bandwidth::{Bandwidth, LogTerm, MedianHeuristic, MedianPairs};
 pub use error::{KernelError, Result};
+pub use js::{js_from_discriminator, kernel_floor, JsKernel};
 pub use kernel::{Imq, Kernel, KernelMatrices, RadialProfile, Rbf, SteinKernel};
 pub use real::Real;
