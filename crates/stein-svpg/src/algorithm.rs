@@ -17,8 +17,10 @@
 //!    parameters only, and the critic's gradient of its own loss, from one
 //!    backward;
 //! 5. the direction: SVPG's `phi` above with the kernel on the policy
-//!    parameters (the critic never enters it); Independent's `phi_i = grad
-//!    J(theta_i)`; Joint's the same with one agent;
+//!    parameters (the critic never enters it) and `grad J` of the return over
+//!    `T` steps (`T` times the estimator's per-sample gradient, see
+//!    [`Objective`]); Independent's `phi_i = grad J(theta_i)`; Joint's the
+//!    same with one agent;
 //! 6. Adam ascent on `phi`, Adam descent on the critic loss;
 //! 7. metrics: every particle's return, best and mean agent, bandwidth, mean
 //!    off-diagonal kernel value, SPS.
@@ -37,7 +39,7 @@ use stein_pg::{rollout_tensors, Agent, AgentOptim, Collector, Losses, PolicyGrad
 
 use crate::error::{Result, SvpgError};
 use crate::metrics::IterationCsv;
-use crate::params::{Method, Prior, Sampling, ValidSvpgParams};
+use crate::params::{Method, Objective, Prior, Sampling, ValidSvpgParams};
 use crate::repulsion::{KernelRepulsion, Repulsion, RepulsionInput, RepulsionTerms};
 
 /// `grad log q0(theta)` for every particle, `[n, P]`.
@@ -293,6 +295,12 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
                         })?;
                         bandwidth = terms.bandwidth;
                         mean_kernel = terms.mean_kernel;
+                        // grad J of the paper's J, the return over T steps,
+                        // from the estimator's per-sample mean.
+                        let grad_j = match p.objective {
+                            Objective::Return => grad_j.affine(p.num_steps as f64, 0.0)?,
+                            Objective::PerSample => grad_j,
+                        };
                         svpg_direction(&theta, &grad_j, &terms, alpha, p.prior)?
                     }
                     Method::Independent | Method::Joint => grad_j,

@@ -73,6 +73,20 @@ pub enum Sampling {
     Continuing,
 }
 
+/// Which objective's gradient `grad J` the temperature divides.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Objective {
+    /// The paper's `J`: the expected return of a trajectory of `num_steps`
+    /// steps. The estimators' surrogates are means over samples, so their
+    /// gradient is scaled by `num_steps` (`grad J = T * grad mean`), which
+    /// puts `alpha` on the paper's scale.
+    #[default]
+    Return,
+    /// The estimator's per-sample surrogate as it is (`alpha` then sits
+    /// `num_steps` times lower than the paper's).
+    PerSample,
+}
+
 /// SVPG's settings (see the module docs for the sources).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SvpgParams {
@@ -89,6 +103,8 @@ pub struct SvpgParams {
     /// iterations (paper: 10; annealing suggested, the authors' code has linear
     /// and log-linear schedules, off by default).
     pub alpha: Schedule,
+    /// The scale of `grad J` that `alpha` divides.
+    pub objective: Objective,
     /// Bandwidth of the RBF kernel on the flattened policy parameters (default
     /// the paper's `med / log(n + 1)`; the authors' code uses scale 0.5).
     pub bandwidth: Bandwidth,
@@ -116,6 +132,7 @@ impl Default for SvpgParams {
             num_steps: 500,
             sampling: Sampling::FreshEpisodes,
             alpha: Schedule::Constant(10.0),
+            objective: Objective::Return,
             bandwidth: Bandwidth::default(),
             prior: Prior::Flat,
             policy_adam: AdamParams::with_lr(1e-3),

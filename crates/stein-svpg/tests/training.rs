@@ -63,15 +63,23 @@ fn critic_never_enters_the_kernel() {
 
 #[test]
 fn vanishing_kernel_reduces_to_independent() {
-    // A vanishing bandwidth makes K = I and the repulsion 0; with alpha = 1/n
-    // the direction is exactly grad J, so SVPG and Independent take the same
+    // A vanishing bandwidth makes K = I and the repulsion 0; with alpha = T/n
+    // the direction is exactly the estimator's gradient, so SVPG and Independent take the same
     // Adam steps on the same rollouts, bit for bit.
+    // grad J is T times the per-sample gradient (Objective::Return), so alpha =
+    // T / n; T = 4 and n = 4 keep every scaling exact in floating point.
     let mut p = small(Method::Svpg);
-    p.alpha = Schedule::Constant(1.0 / p.num_particles as f64);
+    p.num_steps = 4;
+    p.alpha = Schedule::Constant(p.num_steps as f64 / p.num_particles as f64);
     let svpg_params = p.check().unwrap();
     let rep = KernelRepulsion::new(Rbf::new(Bandwidth::Fixed(1e-30)).unwrap());
     let mut svpg = Svpg::with_repulsion("CartPole-v1", &svpg_params, a2c(), rep, 5).unwrap();
-    let ind_params = small(Method::Independent).check().unwrap();
+    let ind_params = SvpgParams {
+        num_steps: 4,
+        ..small(Method::Independent)
+    }
+    .check()
+    .unwrap();
     let mut ind = Svpg::new("CartPole-v1", &ind_params, a2c(), 5).unwrap();
     for _ in 0..10 {
         let a = svpg.step().unwrap();
