@@ -9,6 +9,8 @@
 //! * [`envs`] (`stein-envs`): Gymnasium-faithful environments and the papers' tasks.
 //! * [`nn`] (`stein-nn`): MLPs, particle ensembles, distributions, optimizers, buffers.
 //! * [`pg`] (`stein-pg`): rollouts, returns and GAE, REINFORCE, A2C and PPO.
+//! * [`svpg`] (`stein-svpg`): Stein variational policy gradient over any estimator
+//!   and any particle repulsion.
 //! * [`sql`] (`stein-sql`): soft Q-learning with an amortized SVGD sampler, and DDPG.
 //! * [`sidp`] (`stein-sidp`): self-imitation (divergence minimisation over PPO, SIL
 //!   over A2C) and SVPG with the Jensen-Shannon kernel.
@@ -19,4 +21,5 @@ pub use stein_nn as nn;
 pub use stein_ops as ops;
 pub use stein_pg as pg;
 pub use stein_sidp as sidp;
+pub use stein_svpg as svpg;
 pub use stein_sql as sql;
