@@ -26,6 +26,16 @@ pub enum XtaskError {
     /// `--strict` and some threshold failed.
     #[error("thresholds failed in: {0}")]
     ThresholdsFailed(String),
+    /// A sweep that cannot go on (a stored cell that does not fit, a bad grid).
+    #[error("{0}")]
+    Sweep(String),
+    /// Some cells of an experiment are neither stored nor run here (a shard's
+    /// share is done; in a merge, a shard is missing).
+    #[error("{experiment}: {count} cells are not stored here")]
+    CellsMissing { experiment: String, count: usize },
+    /// `merge` found cells that no shard stored.
+    #[error("{} cells are missing (run their shards, then merge again):\n  {}", .0.len(), .0.join("\n  "))]
+    MissingCells(Vec<String>),
     /// A number that came out NaN or infinite, with where.
     #[error("non-finite {what}")]
     NonFinite { what: String },

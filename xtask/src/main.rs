@@ -1,5 +1,6 @@
-//! `cargo xtask`: reproduce the papers' results, list the experiments, run the
-//! benchmarks. This file is the command line only.
+//! `cargo xtask`: reproduce the papers' results (sweeps that resume, shard and
+//! merge), list the experiments, run the benchmarks. This file is the command
+//! line and its validation: usage errors exit 2 before anything is written.
 
 mod bench;
 mod error;
@@ -9,9 +10,10 @@ mod sweep;
 
 use clap::{Parser, Subcommand};
 use error::{Result, XtaskError};
-use std::path::PathBuf;
+use experiments::Experiment;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use sweep::Profile;
+use sweep::{Policy, Profile, Shard, Sweep};
 
 #[derive(Parser)]
 #[command(
@@ -27,16 +29,45 @@ struct Cli {
 enum Command {
     /// The registered experiments, each with the paper result it reproduces.
     List,
-    /// Runs experiments and writes DIR/NAME/{summary.json, metrics.csv, report.md} and DIR/report.md.
+    /// Runs experiments as a sweep of cells (experiment x config x seed) into DIR:
+    /// DIR/NAME/cells/*.json, DIR/NAME/{summary.json, metrics.csv, report.md, plots},
+    /// DIR/report.md and DIR/report.html (docs/reproduce.md).
     Reproduce {
-        /// Experiments to run (default: all).
+        /// Experiments to run (default: every registered experiment).
         names: Vec<String>,
         /// quick: minutes on a laptop; paper: the published scale.
-        #[arg(long, value_enum, default_value_t = Profile::Quick)]
-        profile: Profile,
+        #[arg(long, value_enum)]
+        profile: Option<Profile>,
         /// Number of seeds (0..N); default 3 for quick, 10 for paper.
         #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1000))]
         seeds: Option<u64>,
+        /// Output folder.
+        #[arg(long, default_value = "results")]
+        out: PathBuf,
+        /// A JSON file with any of "experiments" (names), "profile" and "seeds";
+        /// the command line overrides it.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Continue the sweep in --out: finished cells are reused, the others run.
+        #[arg(long, conflicts_with = "fresh")]
+        resume: bool,
+        /// Discard the chosen experiments' stored cells in --out and start over.
+        #[arg(long)]
+        fresh: bool,
+        /// Run only shard K of N (1 <= K <= N) of the cells and write cells only;
+        /// join the shards' folders with `cargo xtask merge`.
+        #[arg(long, value_name = "K/N")]
+        shard: Option<String>,
+        /// Exit with code 1 when a threshold fails.
+        #[arg(long)]
+        strict: bool,
+    },
+    /// Joins the cells of shard folders (from `reproduce --shard K/N`) into --out
+    /// and writes the reports; fails, listing them, when cells are missing.
+    Merge {
+        /// The shards' output folders.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
         /// Output folder.
         #[arg(long, default_value = "results")]
         out: PathBuf,
@@ -63,14 +94,33 @@ fn list() {
     }
 }
 
-fn reproduce(
-    names: &[String],
-    profile: Profile,
+/// The optional `--config FILE`.
+#[derive(serde::Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct ConfigFile {
+    experiments: Option<Vec<String>>,
+    profile: Option<Profile>,
     seeds: Option<u64>,
-    out: &std::path::Path,
-    strict: bool,
-) -> Result<()> {
-    let chosen = experiments::select(names).map_err(|unknown| {
+}
+
+fn read_config(path: &Path) -> Result<ConfigFile> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| XtaskError::Usage(format!("config {}: {e}", path.display())))?;
+    let c: ConfigFile = serde_json::from_str(&text)
+        .map_err(|e| XtaskError::Usage(format!("config {}: {e}", path.display())))?;
+    if let Some(s) = c.seeds {
+        if !(1..=1000).contains(&s) {
+            return Err(XtaskError::Usage(format!(
+                "config {}: seeds must be in 1..=1000, got {s}",
+                path.display()
+            )));
+        }
+    }
+    Ok(c)
+}
+
+fn select(names: &[String]) -> Result<Vec<Experiment>> {
+    experiments::select(names).map_err(|unknown| {
         let known: Vec<&str> = experiments::registry().iter().map(|e| e.name).collect();
         XtaskError::Usage(format!(
             "unknown experiment{} {} (known: {})",
@@ -82,9 +132,104 @@ fn reproduce(
                 .join(", "),
             known.join(", ")
         ))
+    })
+}
+
+/// `git rev-parse HEAD`, or "unknown".
+fn git_commit() -> String {
+    std::process::Command::new("git")
+        .args(["rev-parse", "HEAD"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .and_then(|o| String::from_utf8(o.stdout).ok())
+        .map(|s| s.trim().to_string())
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// The command that reproduces a sweep, built from its settings (not argv), so a
+/// sharded, resumed or merged sweep records the same command as a plain one. The
+/// output folder is left out: it does not change the results.
+fn canonical_command(chosen: &[Experiment], profile: Profile, seeds: usize) -> String {
+    let all: Vec<&str> = experiments::registry().iter().map(|e| e.name).collect();
+    let names: Vec<&str> = chosen.iter().map(|e| e.name).collect();
+    let mut s = String::new();
+    if names.iter().any(|n| experiments::is_hidden(n)) {
+        s.push_str("STEINRL_SELFTEST=1 ");
+    }
+    s.push_str("cargo xtask reproduce");
+    if names != all {
+        for n in &names {
+            s.push(' ');
+            s.push_str(n);
+        }
+    }
+    s.push_str(&format!(" --profile {} --seeds {seeds}", profile.name()));
+    s
+}
+
+/// The manifest `DIR/sweep.json`: what a sweep (or shard) runs.
+#[derive(serde::Serialize, serde::Deserialize, PartialEq, Debug)]
+struct Manifest {
+    experiments: Vec<String>,
+    profile: Profile,
+    seeds: usize,
+    shard: Option<String>,
+    commit: String,
+    command: String,
+}
+
+fn read_manifest(dir: &Path) -> Result<Manifest> {
+    let path = dir.join("sweep.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        XtaskError::Usage(format!(
+            "{}: {e} (not the output of `cargo xtask reproduce`?)",
+            path.display()
+        ))
     })?;
-    let seeds = seeds.map_or(profile.default_seeds(), |s| s as usize);
-    let done = sweep::run_all(&chosen, profile, seeds, out)?;
+    serde_json::from_str(&text)
+        .map_err(|e| XtaskError::Usage(format!("{}: malformed: {e}", path.display())))
+}
+
+fn write_manifest(dir: &Path, m: &Manifest) -> Result<()> {
+    sweep::write_atomic(
+        &dir.join("sweep.json"),
+        serde_json::to_string_pretty(m)?.as_bytes(),
+    )
+}
+
+/// Checks the stored cells of the chosen experiments in `out` against the run's
+/// settings, before anything is written. Returns whether any exist.
+fn check_stored(out: &Path, chosen: &[Experiment], profile: Profile) -> Result<bool> {
+    let mut any = false;
+    for e in chosen {
+        any |= out.join(e.name).join("work").exists();
+        for path in sweep::stored_cells(out, e.name)? {
+            any = true;
+            let text = std::fs::read_to_string(&path)
+                .map_err(|err| XtaskError::Usage(format!("{}: {err}", path.display())))?;
+            let h: sweep::CellHeader = serde_json::from_str(&text).map_err(|err| {
+                XtaskError::Usage(format!("{}: malformed cell: {err}", path.display()))
+            })?;
+            if h.experiment != e.name || h.profile != profile {
+                return Err(XtaskError::Usage(format!(
+                    "{}: a cell of {} with profile {}, but this sweep runs {} with profile {}; \
+                     use another --out or --fresh",
+                    path.display(),
+                    h.experiment,
+                    h.profile.name(),
+                    e.name,
+                    profile.name()
+                )));
+            }
+        }
+    }
+    Ok(any)
+}
+
+/// Reports the outcome of a finished sweep; thresholds fail with `--strict` only.
+fn conclude(done: &[sweep::Finished], out: &Path, strict: bool) -> Result<()> {
     let failed: Vec<&str> = done
         .iter()
         .filter(|f| {
@@ -93,7 +238,11 @@ fn reproduce(
         })
         .map(|f| f.experiment.name)
         .collect();
-    eprintln!("wrote {}", out.join("report.md").display());
+    eprintln!(
+        "wrote {} and {}",
+        out.join("report.md").display(),
+        out.join("report.html").display()
+    );
     if !failed.is_empty() {
         eprintln!("thresholds failed in: {}", failed.join(", "));
         if strict {
@@ -101,6 +250,208 @@ fn reproduce(
         }
     }
     Ok(())
+}
+
+struct ReproduceArgs<'a> {
+    names: &'a [String],
+    profile: Option<Profile>,
+    seeds: Option<u64>,
+    out: &'a Path,
+    config: Option<&'a Path>,
+    resume: bool,
+    fresh: bool,
+    shard: Option<&'a str>,
+    strict: bool,
+}
+
+fn reproduce(a: ReproduceArgs) -> Result<()> {
+    // Everything is validated before anything is written.
+    let file = match a.config {
+        Some(p) => read_config(p)?,
+        None => ConfigFile::default(),
+    };
+    let names = if a.names.is_empty() {
+        file.experiments.unwrap_or_default()
+    } else {
+        a.names.to_vec()
+    };
+    let chosen = select(&names)?;
+    let profile = a.profile.or(file.profile).unwrap_or(Profile::Quick);
+    let seeds = a
+        .seeds
+        .or(file.seeds)
+        .map_or(profile.default_seeds(), |s| s as usize);
+    let shard = a
+        .shard
+        .map(|s| s.parse::<Shard>().map_err(XtaskError::Usage))
+        .transpose()?;
+    if a.out.exists() && !a.out.is_dir() {
+        return Err(XtaskError::Usage(format!(
+            "--out {} is not a folder",
+            a.out.display()
+        )));
+    }
+    let stored = check_stored(a.out, &chosen, profile)?;
+    if stored && !a.resume && !a.fresh {
+        return Err(XtaskError::Usage(format!(
+            "{} already holds cells of this sweep: pass --resume to continue it (finished cells are \
+             reused) or --fresh to discard them",
+            a.out.display()
+        )));
+    }
+    let commit = git_commit();
+    let command = canonical_command(&chosen, profile, seeds);
+    if a.resume {
+        if let Ok(m) = read_manifest(a.out) {
+            if m.commit != commit {
+                eprintln!(
+                    "note: {} was started at commit {}, this is {commit}; reused cells come from the earlier code",
+                    a.out.display(),
+                    m.commit
+                );
+            }
+        }
+    }
+
+    std::fs::create_dir_all(a.out).map_err(XtaskError::io(a.out))?;
+    if a.fresh {
+        for e in &chosen {
+            for sub in ["cells", "work"] {
+                let d = a.out.join(e.name).join(sub);
+                if d.exists() {
+                    std::fs::remove_dir_all(&d).map_err(XtaskError::io(&d))?;
+                }
+            }
+        }
+    }
+    write_manifest(
+        a.out,
+        &Manifest {
+            experiments: chosen.iter().map(|e| e.name.to_string()).collect(),
+            profile,
+            seeds,
+            shard: shard.map(|s| s.to_string()),
+            commit: commit.clone(),
+            command: command.clone(),
+        },
+    )?;
+    let done = sweep::run(&Sweep {
+        experiments: chosen,
+        profile,
+        seeds,
+        out: a.out.to_path_buf(),
+        policy: shard.map_or(Policy::All, Policy::Shard),
+        provenance: report::Provenance { commit, command },
+    })?;
+    if let Some(s) = shard {
+        eprintln!(
+            "shard {s}: cells written under {}; join the shards with `cargo xtask merge DIR... --out OUT`",
+            a.out.display()
+        );
+        return Ok(());
+    }
+    conclude(&done, a.out, a.strict)
+}
+
+fn merge(dirs: &[PathBuf], out: &Path, strict: bool) -> Result<()> {
+    let manifests = dirs
+        .iter()
+        .map(|d| read_manifest(d))
+        .collect::<Result<Vec<_>>>()?;
+    let first = &manifests[0];
+    for (d, m) in dirs.iter().zip(&manifests).skip(1) {
+        if (&m.experiments, m.profile, m.seeds) != (&first.experiments, first.profile, first.seeds)
+        {
+            return Err(XtaskError::Usage(format!(
+                "{} ran `{}`, but {} ran `{}`: shards of different sweeps cannot be merged",
+                d.display(),
+                m.command,
+                dirs[0].display(),
+                first.command
+            )));
+        }
+    }
+    let chosen = select(&first.experiments)?;
+    let mut commits: Vec<&str> = manifests.iter().map(|m| m.commit.as_str()).collect();
+    commits.sort();
+    commits.dedup();
+    // Every copy is checked before any is made.
+    let mut copies: Vec<(PathBuf, PathBuf)> = Vec::new();
+    for d in dirs {
+        check_stored(d, &chosen, first.profile)?;
+        for e in &chosen {
+            for src in sweep::stored_cells(d, e.name)? {
+                let Some(file) = src.file_name() else {
+                    continue;
+                };
+                let dst = out.join(e.name).join("cells").join(file);
+                let same_file = dst.canonicalize().ok() == src.canonicalize().ok();
+                if same_file || copies.iter().any(|(s, t)| t == &dst && s == &src) {
+                    continue;
+                }
+                let clash = |other: &Path| -> Result<bool> {
+                    let a = std::fs::read(&src).map_err(XtaskError::io(&src))?;
+                    let b = std::fs::read(other).map_err(XtaskError::io(other))?;
+                    Ok(a != b)
+                };
+                if dst.exists() && clash(&dst)? {
+                    return Err(XtaskError::Usage(format!(
+                        "{} and {} hold different results for the same cell",
+                        src.display(),
+                        dst.display()
+                    )));
+                }
+                if let Some((s, _)) = copies.iter().find(|(_, t)| t == &dst) {
+                    if clash(s)? {
+                        return Err(XtaskError::Usage(format!(
+                            "{} and {} hold different results for the same cell",
+                            src.display(),
+                            s.display()
+                        )));
+                    }
+                    continue;
+                }
+                copies.push((src, dst));
+            }
+        }
+    }
+    for (src, dst) in &copies {
+        if let Some(parent) = dst.parent() {
+            std::fs::create_dir_all(parent).map_err(XtaskError::io(parent))?;
+        }
+        let bytes = std::fs::read(src).map_err(XtaskError::io(src))?;
+        sweep::write_atomic(dst, &bytes)?;
+    }
+    let commit = commits.join(", ");
+    write_manifest(
+        out,
+        &Manifest {
+            experiments: first.experiments.clone(),
+            profile: first.profile,
+            seeds: first.seeds,
+            shard: None,
+            commit: commit.clone(),
+            command: first.command.clone(),
+        },
+    )?;
+    eprintln!(
+        "merge: {} cells copied from {} folders into {}",
+        copies.len(),
+        dirs.len(),
+        out.display()
+    );
+    let done = sweep::run(&Sweep {
+        experiments: chosen,
+        profile: first.profile,
+        seeds: first.seeds,
+        out: out.to_path_buf(),
+        policy: Policy::LoadOnly,
+        provenance: report::Provenance {
+            commit,
+            command: first.command.clone(),
+        },
+    })?;
+    conclude(&done, out, strict)
 }
 
 /// mimalloc keeps freed pages for reuse. glibc's malloc returns each large
@@ -146,8 +497,23 @@ fn main() -> ExitCode {
             profile,
             seeds,
             out,
+            config,
+            resume,
+            fresh,
+            shard,
             strict,
-        } => reproduce(names, *profile, *seeds, out, *strict),
+        } => reproduce(ReproduceArgs {
+            names,
+            profile: *profile,
+            seeds: *seeds,
+            out,
+            config: config.as_deref(),
+            resume: *resume,
+            fresh: *fresh,
+            shard: shard.as_deref(),
+            strict: *strict,
+        }),
+        Command::Merge { dirs, out, strict } => merge(dirs, out, *strict),
         Command::Bench { name } => bench::run(name.as_deref()),
     };
     match result {

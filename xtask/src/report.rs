@@ -1,5 +1,10 @@
 //! Outputs: summary.json, metrics.csv and report.md of each experiment, the joint
-//! report.md of a run, and the plot helpers (PNG through plotters' bitmap backend).
+//! report.md and report.html of a run, and the plot helpers (PNG through
+//! plotters' bitmap backend).
+//!
+//! Nothing here depends on the run itself (no wall times, no dates): the reports
+//! are a function of the cells, the commit and the canonical command, so a
+//! resumed, sharded or merged sweep writes the same bytes as an uninterrupted one.
 
 use crate::error::{Result, XtaskError};
 use crate::experiments::Metric;
@@ -59,7 +64,6 @@ pub fn summary_json(f: &Finished) -> Value {
         "reproduces": f.experiment.paper,
         "profile": f.profile.name(),
         "seeds": f.seeds,
-        "wall_s": f.wall_s,
         "metrics": metrics,
         "spread": spread,
         "paper": paper,
@@ -124,13 +128,7 @@ fn experiment_body(f: &Finished, link_prefix: &str) -> String {
     let e = &f.experiment;
     let _ = writeln!(s, "{}\n", e.description);
     let _ = writeln!(s, "Reproduces: {}\n", e.paper);
-    let _ = writeln!(
-        s,
-        "Profile `{}`, seeds 0..{}, {:.1} s.\n",
-        f.profile.name(),
-        f.seeds,
-        f.wall_s
-    );
+    let _ = writeln!(s, "Profile `{}`, seeds 0..{}.\n", f.profile.name(), f.seeds,);
     s.push_str(&metric_table(f));
     s.push('\n');
     for m in &f.outcome.metrics {
@@ -155,25 +153,48 @@ pub fn experiment_markdown(f: &Finished) -> String {
     format!("# {}\n\n{}", f.experiment.name, experiment_body(f, ""))
 }
 
-/// The joint report.md of a run.
-pub fn joint_markdown(done: &[Finished]) -> String {
-    let mut s = String::from("# steinrl: reproduced results\n\n");
-    s.push_str(
-        "| experiment | profile | seeds | thresholds passed | wall (s) |\n|---|---|---|---|---|\n",
+/// Where a report comes from: the commit and the command that reproduces it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Provenance {
+    /// `git rev-parse HEAD` when the sweep ran, or "unknown".
+    pub commit: String,
+    /// The canonical command (built from the parsed settings, not argv).
+    pub command: String,
+}
+
+/// The table of every metric of every experiment.
+fn all_metrics_markdown(done: &[Finished]) -> String {
+    let mut s = String::from(
+        "| experiment | metric | measured | paper | threshold | pass |\n|---|---|---|---|---|---|\n",
     );
+    for f in done {
+        for m in &f.outcome.metrics {
+            let _ = write!(s, "| {} {}", f.experiment.name, metric_row(m));
+        }
+    }
+    s
+}
+
+/// The joint report.md of a run.
+pub fn joint_markdown(done: &[Finished], prov: &Provenance) -> String {
+    let mut s = String::from("# steinrl: reproduced results\n\n");
+    let _ = writeln!(s, "Commit `{}`.\n", prov.commit);
+    let _ = writeln!(s, "Command: `{}`\n", prov.command);
+    s.push_str("| experiment | profile | seeds | thresholds passed |\n|---|---|---|---|\n");
     for f in done {
         let (p, t) = pass_count(f);
         let _ = writeln!(
             s,
-            "| [{0}](#{0}) | {1} | {2} | {3}/{4} | {5:.1} |",
+            "| [{0}](#{0}) | {1} | {2} | {3}/{4} |",
             f.experiment.name,
             f.profile.name(),
             f.seeds,
             p,
             t,
-            f.wall_s
         );
     }
+    s.push_str("\n## Every metric\n\n");
+    s.push_str(&all_metrics_markdown(done));
     for f in done {
         let prefix = format!("{}/", f.experiment.name);
         let _ = write!(
@@ -184,6 +205,172 @@ pub fn joint_markdown(done: &[Finished]) -> String {
         );
     }
     s
+}
+
+/// Standard base64 (RFC 4648, with padding).
+pub fn base64(bytes: &[u8]) -> String {
+    const A: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut s = String::with_capacity(bytes.len().div_ceil(3) * 4);
+    for c in bytes.chunks(3) {
+        let b = [c[0], *c.get(1).unwrap_or(&0), *c.get(2).unwrap_or(&0)];
+        let n = (b[0] as u32) << 16 | (b[1] as u32) << 8 | b[2] as u32;
+        for k in 0..4 {
+            if k <= c.len() {
+                s.push(A[(n >> (18 - 6 * k) & 63) as usize] as char);
+            } else {
+                s.push('=');
+            }
+        }
+    }
+    s
+}
+
+/// Text for HTML: `&`, `<`, `>` and `"` escaped, `code` spans kept.
+fn html_text(t: &str) -> String {
+    let esc = t
+        .replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;");
+    let mut out = String::new();
+    for (i, part) in esc.split('`').enumerate() {
+        if i % 2 == 1 {
+            let _ = write!(out, "<code>{part}</code>");
+        } else {
+            out.push_str(part);
+        }
+    }
+    out
+}
+
+fn metric_cells_html(m: &Metric) -> String {
+    let measured = match m.spread {
+        Some(s) => format!("{} ± {}", fmt_num(m.value), fmt_num(s)),
+        None => fmt_num(m.value),
+    };
+    let paper = m.paper.map_or(String::new(), fmt_num);
+    let (threshold, pass) = match (&m.threshold, m.pass()) {
+        (Some(t), Some(p)) => (
+            html_text(&format!(
+                "{} {} ({})",
+                t.op.symbol(),
+                fmt_num(t.value),
+                t.source
+            )),
+            if p {
+                "<td class=\"pass\">yes</td>"
+            } else {
+                "<td class=\"fail\">no</td>"
+            },
+        ),
+        _ => (String::new(), "<td></td>"),
+    };
+    format!(
+        "<td><code>{}</code></td><td>{measured}</td><td>{paper}</td><td>{threshold}</td>{pass}",
+        html_text(&m.key)
+    )
+}
+
+/// The joint report.html: self-contained, the plots embedded as data URIs read
+/// from the experiments' folders under `out`.
+pub fn joint_html(out: &Path, done: &[Finished], prov: &Provenance) -> Result<String> {
+    let mut s = String::from(
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n<title>steinrl: reproduced results</title>\n<style>\n\
+         body{font-family:sans-serif;max-width:72em;margin:2em auto;padding:0 1em;line-height:1.4}\n\
+         table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:.25em .6em;text-align:left}\n\
+         th{background:#eee}.pass{color:#060}.fail{color:#b00;font-weight:bold}img{max-width:100%}\n\
+         </style></head><body>\n<h1>steinrl: reproduced results</h1>\n",
+    );
+    let _ = writeln!(
+        s,
+        "<p>Commit <code>{}</code>.</p>\n<p>Command: <code>{}</code></p>",
+        html_text(&prov.commit),
+        html_text(&prov.command)
+    );
+    s.push_str("<table><tr><th>experiment</th><th>profile</th><th>seeds</th><th>thresholds passed</th></tr>\n");
+    for f in done {
+        let (p, t) = pass_count(f);
+        let _ = writeln!(
+            s,
+            "<tr><td><a href=\"#{0}\">{0}</a></td><td>{1}</td><td>{2}</td><td>{3}/{4}</td></tr>",
+            f.experiment.name,
+            f.profile.name(),
+            f.seeds,
+            p,
+            t
+        );
+    }
+    s.push_str("</table>\n<h2>Every metric</h2>\n<table><tr><th>experiment</th><th>metric</th><th>measured</th><th>paper</th><th>threshold</th><th>pass</th></tr>\n");
+    for f in done {
+        for m in &f.outcome.metrics {
+            let _ = writeln!(
+                s,
+                "<tr><td>{}</td>{}</tr>",
+                f.experiment.name,
+                metric_cells_html(m)
+            );
+        }
+    }
+    s.push_str("</table>\n");
+    for f in done {
+        let e = &f.experiment;
+        let _ = writeln!(s, "<h2 id=\"{0}\">{0}</h2>", e.name);
+        let _ = writeln!(
+            s,
+            "<p>{}</p>\n<p>Reproduces: {}</p>\n<p>Profile <code>{}</code>, seeds 0..{}.</p>",
+            html_text(e.description),
+            html_text(e.paper),
+            f.profile.name(),
+            f.seeds
+        );
+        s.push_str("<table><tr><th>metric</th><th>measured</th><th>paper</th><th>threshold</th><th>pass</th></tr>\n");
+        for m in &f.outcome.metrics {
+            let _ = writeln!(s, "<tr>{}</tr>", metric_cells_html(m));
+        }
+        s.push_str("</table>\n<ul>\n");
+        for m in &f.outcome.metrics {
+            let _ = writeln!(
+                s,
+                "<li><code>{}</code>: {}</li>",
+                html_text(&m.key),
+                html_text(&m.about)
+            );
+        }
+        for n in &f.outcome.notes {
+            let _ = writeln!(s, "<li>{}</li>", html_text(n));
+        }
+        s.push_str("</ul>\n");
+        for file in &f.outcome.files {
+            if let Some(mime) = file
+                .ends_with(".png")
+                .then_some("image/png")
+                .or(file.ends_with(".svg").then_some("image/svg+xml"))
+            {
+                let path = out.join(e.name).join(file);
+                let bytes = std::fs::read(&path).map_err(XtaskError::io(&path))?;
+                let _ = writeln!(
+                    s,
+                    "<p><img alt=\"{}\" src=\"data:{mime};base64,{}\"></p>",
+                    html_text(file),
+                    base64(&bytes)
+                );
+            }
+        }
+    }
+    s.push_str("</body></html>\n");
+    Ok(s)
+}
+
+/// Writes `out/report.md` and `out/report.html`.
+pub fn write_joint(out: &Path, done: &[Finished], prov: &Provenance) -> Result<()> {
+    write_atomic(
+        &out.join("report.md"),
+        joint_markdown(done, prov).as_bytes(),
+    )?;
+    write_atomic(
+        &out.join("report.html"),
+        joint_html(out, done, prov)?.as_bytes(),
+    )
 }
 
 /// Writes summary.json, metrics.csv and report.md into `dir`.
@@ -205,9 +392,8 @@ pub fn one_line(f: &Finished) -> String {
         .map(|m| format!("{}={}", m.key, fmt_num(m.value)))
         .collect();
     format!(
-        "{}: thresholds {p}/{t} passed ({:.1} s): {}",
+        "{}: thresholds {p}/{t} passed: {}",
         f.experiment.name,
-        f.wall_s,
         figures.join(" ")
     )
 }
@@ -371,5 +557,25 @@ mod tests {
         assert_eq!(fmt_num(123.456), "123.5");
         assert_eq!(fmt_num(1.5e-5), "1.500e-5");
         assert_eq!(fmt_num(0.0), "0");
+    }
+
+    #[test]
+    fn base64_matches_rfc4648_vectors() {
+        for (plain, coded) in [
+            ("", ""),
+            ("f", "Zg=="),
+            ("fo", "Zm8="),
+            ("foo", "Zm9v"),
+            ("foob", "Zm9vYg=="),
+            ("fooba", "Zm9vYmE="),
+            ("foobar", "Zm9vYmFy"),
+        ] {
+            assert_eq!(base64(plain.as_bytes()), coded);
+        }
+    }
+
+    #[test]
+    fn html_text_escapes_and_keeps_code() {
+        assert_eq!(html_text("a < b & `x`"), "a &lt; b &amp; <code>x</code>");
     }
 }

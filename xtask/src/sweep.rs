@@ -1,21 +1,35 @@
-//! Running experiments over seeds and writing their outputs atomically.
+//! Sweeps: experiment x config x seed cells, stored one JSON file per finished
+//! cell, run in parallel, resumed, sharded and merged.
 //!
-//! Every seed of an experiment draws from its own `ChaCha8Rng`: the key is a hash
-//! of the experiment's name and the stream is the seed, so a seed's numbers do not
-//! depend on which other seeds or experiments run, nor on the thread count.
+//! Every cell draws from its own `ChaCha8Rng`: the key is a hash of the
+//! experiment's name (and, for [`RunCtx::over_grid`], of the config) and the
+//! stream is the seed, so a cell's numbers do not depend on which other cells
+//! run, in which order, nor on the thread count.
+//!
+//! A finished cell is written atomically to `DIR/NAME/cells/<cell>.json` and the
+//! value the experiment aggregates is always the one read back from that JSON, so
+//! a sweep that computed every cell, one that reused stored cells (`--resume`) and
+//! one that joins shards (`merge`) aggregate the same numbers bit for bit.
 
 use crate::error::{Result, XtaskError};
 use crate::experiments::{Experiment, Outcome};
 use crate::report;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::Mutex;
 use std::time::Instant;
 
 /// The scale an experiment runs at.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Profile {
     /// Minutes on a laptop: reduced iterations where the paper's scale is large.
     Quick,
@@ -48,40 +62,349 @@ impl Profile {
     }
 }
 
+/// Shard `index` (1-based) of `count`: `--shard K/N`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    pub index: usize,
+    pub count: usize,
+}
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        let bad = || format!("malformed shard `{s}`: expected K/N with 1 <= K <= N, e.g. 2/4");
+        let (k, n) = s.split_once('/').ok_or_else(bad)?;
+        let k: usize = k.trim().parse().map_err(|_| bad())?;
+        let n: usize = n.trim().parse().map_err(|_| bad())?;
+        if k == 0 || n == 0 || k > n {
+            return Err(bad());
+        }
+        Ok(Shard { index: k, count: n })
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+/// Which cells a sweep computes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Policy {
+    /// Every cell that is not stored yet.
+    All,
+    /// Only this shard's share of the cells that are not stored yet.
+    Shard(Shard),
+    /// None: every cell must be stored already (`merge`).
+    LoadOnly,
+}
+
+impl Policy {
+    /// Whether cell number `index` of call `call` of `experiment` is computed here.
+    fn computes(self, experiment: &str, call: usize, index: usize) -> bool {
+        match self {
+            Policy::All => true,
+            Policy::LoadOnly => false,
+            Policy::Shard(s) => shard_of(experiment, call, index, s.count) + 1 == s.index,
+        }
+    }
+}
+
+/// The 0-based shard of a cell: round-robin over the cells of one call in their
+/// order (configs, then seeds), offset by a hash of the experiment's name so that
+/// experiments with fewer cells than shards do not all land on the first shard.
+pub fn shard_of(experiment: &str, call: usize, index: usize, count: usize) -> usize {
+    let offset = (name_key(experiment) % count as u64) as usize;
+    (offset + call + index) % count
+}
+
+/// The stored form of a finished cell.
+#[derive(Serialize, Deserialize)]
+struct CellFile<T> {
+    experiment: String,
+    profile: Profile,
+    call: usize,
+    config: String,
+    seed: u64,
+    value: T,
+}
+
+/// The header of a stored cell, read without its value (validation, merge).
+#[derive(Deserialize)]
+pub struct CellHeader {
+    pub experiment: String,
+    pub profile: Profile,
+}
+
+/// The book-keeping of one experiment's cells in one run.
+struct Cells {
+    /// `DIR/NAME/cells`.
+    dir: PathBuf,
+    /// `DIR/NAME/work`: per-cell scratch folders (checkpoints).
+    work: PathBuf,
+    policy: Policy,
+    /// The number of `over_*` calls begun so far.
+    calls: AtomicUsize,
+    computed: AtomicUsize,
+    reused: AtomicUsize,
+    /// Cells that are neither stored nor computed here (shards, merge).
+    missing: Mutex<Vec<String>>,
+    /// Seconds spent on each computed cell (timing.json only).
+    seconds: Mutex<BTreeMap<String, f64>>,
+}
+
 /// What an experiment's `run` gets.
 pub struct RunCtx {
     pub name: &'static str,
     pub profile: Profile,
     /// Seeds `0..seeds` are run.
     pub seeds: usize,
-    /// `DIR/NAME`, already created.
+    /// `DIR/NAME`, already created: where plots go.
     pub dir: PathBuf,
-    /// Progress of this experiment: set its length, then `inc` as work is done.
+    /// Progress of this experiment: set its length, then `inc` as work is done
+    /// (from any cell: the bar is shared).
     pub progress: ProgressBar,
+    cells: Cells,
+}
+
+/// A file-name-safe form of a config string: ASCII letters, digits, `.` and `_`
+/// are kept, anything else becomes `_`, and when anything changed (or the name is
+/// long) a hash of the original keeps distinct configs apart.
+fn safe_name(config: &str) -> String {
+    let kept: String = config
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '.' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .take(64)
+        .collect();
+    if kept == config {
+        kept
+    } else {
+        format!("{kept}~{:08x}", name_key(config) as u32)
+    }
+}
+
+/// The file stem of a cell: `c{call}-s{seed}` for `over_seeds`,
+/// `c{call}-{config}-s{seed}` for `over_grid`.
+fn cell_stem(call: usize, config: &str, seed: u64) -> String {
+    if config.is_empty() {
+        format!("c{call}-s{seed}")
+    } else {
+        format!("c{call}-{}-s{seed}", safe_name(config))
+    }
 }
 
 impl RunCtx {
-    /// The RNG of one seed of this experiment.
-    pub fn rng(&self, seed: u64) -> ChaCha8Rng {
-        seeded_rng(self.name, seed)
-    }
-
     /// The path of a file in the experiment's folder.
     pub fn path(&self, file: &str) -> PathBuf {
         self.dir.join(file)
     }
 
-    /// Runs `f(seed, rng)` for every seed in order, collecting the results.
-    pub fn over_seeds<T>(
-        &self,
-        mut f: impl FnMut(u64, &mut ChaCha8Rng) -> Result<T>,
-    ) -> Result<Vec<T>> {
-        (0..self.seeds as u64)
-            .map(|s| {
-                let mut rng = self.rng(s);
-                f(s, &mut rng)
+    /// A per-cell scratch folder (created) for checkpoints of the cell
+    /// (`config`, `seed`) of the `over_*` call now running; `config` is `""` for
+    /// `over_seeds`. It survives a kill, so an interrupted cell rerun by
+    /// `--resume` finds what it saved there; it is removed once the cell is stored.
+    pub fn cell_dir(&self, config: &str, seed: u64) -> Result<PathBuf> {
+        let call = self.cells.calls.load(Ordering::SeqCst).saturating_sub(1);
+        let dir = self.cells.work.join(cell_stem(call, config, seed));
+        std::fs::create_dir_all(&dir).map_err(XtaskError::io(&dir))?;
+        Ok(dir)
+    }
+
+    /// Runs `f(seed, rng)` for every seed `0..seeds` (in parallel) and returns the
+    /// results in seed order. Seed `s` gets `seeded_rng(name, s)`.
+    pub fn over_seeds<T, F>(&self, f: F) -> Result<Vec<T>>
+    where
+        T: Serialize + DeserializeOwned + Send,
+        F: Fn(u64, &mut ChaCha8Rng) -> Result<T> + Sync,
+    {
+        self.over_seeds_n(self.seeds, f)
+    }
+
+    /// [`RunCtx::over_seeds`] over seeds `0..n` instead of `0..seeds`.
+    pub fn over_seeds_n<T, F>(&self, n: usize, f: F) -> Result<Vec<T>>
+    where
+        T: Serialize + DeserializeOwned + Send,
+        F: Fn(u64, &mut ChaCha8Rng) -> Result<T> + Sync,
+    {
+        let keys: Vec<(String, u64)> = (0..n as u64).map(|s| (String::new(), s)).collect();
+        self.run_cells(
+            keys,
+            |_, seed| seeded_rng(self.name, seed),
+            |_, seed, rng| f(seed, rng),
+        )
+    }
+
+    /// Runs `f(config, seed, rng)` for every config and every seed `0..seeds` (in
+    /// parallel) and returns the results indexed `[config][seed]`. The cell's RNG
+    /// is keyed by the experiment's name and the config, its stream is the seed.
+    pub fn over_grid<T, F>(&self, configs: &[String], f: F) -> Result<Vec<Vec<T>>>
+    where
+        T: Serialize + DeserializeOwned + Send,
+        F: Fn(&str, u64, &mut ChaCha8Rng) -> Result<T> + Sync,
+    {
+        for (i, c) in configs.iter().enumerate() {
+            if c.is_empty() || configs[..i].contains(c) {
+                return Err(XtaskError::Sweep(format!(
+                    "{}: over_grid needs distinct, non-empty config names (got `{c}`)",
+                    self.name
+                )));
+            }
+        }
+        let seeds = self.seeds as u64;
+        let keys: Vec<(String, u64)> = configs
+            .iter()
+            .flat_map(|c| (0..seeds).map(move |s| (c.clone(), s)))
+            .collect();
+        let flat = self.run_cells(
+            keys,
+            |config, seed| seeded_rng(&format!("{}/{config}", self.name), seed),
+            f,
+        )?;
+        let mut it = flat.into_iter();
+        Ok(configs
+            .iter()
+            .map(|_| it.by_ref().take(self.seeds).collect())
+            .collect())
+    }
+
+    /// Loads the stored cells among `keys`, computes this run's share of the
+    /// others in parallel, and returns every value in the order of `keys`, or
+    /// [`XtaskError::CellsMissing`] when some are neither stored nor computed here.
+    fn run_cells<T, R, F>(&self, keys: Vec<(String, u64)>, rng_of: R, f: F) -> Result<Vec<T>>
+    where
+        T: Serialize + DeserializeOwned + Send,
+        R: Fn(&str, u64) -> ChaCha8Rng + Sync,
+        F: Fn(&str, u64, &mut ChaCha8Rng) -> Result<T> + Sync,
+    {
+        let cells = &self.cells;
+        let call = cells.calls.fetch_add(1, Ordering::SeqCst);
+        let mut slots: Vec<Option<T>> = Vec::with_capacity(keys.len());
+        let mut todo = Vec::new();
+        let mut missing = Vec::new();
+        for (i, (config, seed)) in keys.iter().enumerate() {
+            let stem = cell_stem(call, config, *seed);
+            let path = cells.dir.join(format!("{stem}.json"));
+            if path.exists() {
+                let bytes = std::fs::read(&path).map_err(XtaskError::io(&path))?;
+                slots.push(Some(self.decode(&path, &bytes, call, config, *seed)?));
+                cells.reused.fetch_add(1, Ordering::SeqCst);
+                // A scratch folder left by a kill between storing and cleaning.
+                let _ = std::fs::remove_dir_all(cells.work.join(&stem));
+            } else {
+                slots.push(None);
+                if cells.policy.computes(self.name, call, i) {
+                    todo.push(i);
+                } else {
+                    missing.push(format!("{}/cells/{stem}.json", self.name));
+                }
+            }
+        }
+        self.progress_message();
+        let results: Vec<Result<T>> = todo
+            .par_iter()
+            .map(|&i| {
+                let (config, seed) = &keys[i];
+                let start = Instant::now();
+                let mut rng = rng_of(config, *seed);
+                let value = f(config, *seed, &mut rng)?;
+                let stem = cell_stem(call, config, *seed);
+                let path = cells.dir.join(format!("{stem}.json"));
+                let file = CellFile {
+                    experiment: self.name.to_string(),
+                    profile: self.profile,
+                    call,
+                    config: config.clone(),
+                    seed: *seed,
+                    value,
+                };
+                let bytes = serde_json::to_vec_pretty(&file)?;
+                // The value aggregated is the one read back, as on resume.
+                let stored = self.decode(&path, &bytes, call, config, *seed)?;
+                write_atomic(&path, &bytes)?;
+                let work = cells.work.join(&stem);
+                if work.exists() {
+                    std::fs::remove_dir_all(&work).map_err(XtaskError::io(&work))?;
+                }
+                cells.computed.fetch_add(1, Ordering::SeqCst);
+                if let Ok(mut s) = cells.seconds.lock() {
+                    s.insert(stem, start.elapsed().as_secs_f64());
+                }
+                self.progress_message();
+                Ok(stored)
             })
-            .collect()
+            .collect();
+        for (&i, r) in todo.iter().zip(results) {
+            slots[i] = Some(r?);
+        }
+        if !missing.is_empty() {
+            let n = missing.len();
+            if let Ok(mut m) = cells.missing.lock() {
+                m.extend(missing);
+            }
+            return Err(XtaskError::CellsMissing {
+                experiment: self.name.to_string(),
+                count: n,
+            });
+        }
+        slots
+            .into_iter()
+            .collect::<Option<Vec<T>>>()
+            .ok_or_else(|| XtaskError::Sweep(format!("{}: a cell has no value", self.name)))
+    }
+
+    /// Parses a stored cell and checks that it is the cell asked for.
+    fn decode<T: DeserializeOwned>(
+        &self,
+        path: &Path,
+        bytes: &[u8],
+        call: usize,
+        config: &str,
+        seed: u64,
+    ) -> Result<T> {
+        let cell: CellFile<T> = serde_json::from_slice(bytes).map_err(|e| {
+            XtaskError::Sweep(format!(
+                "{}: cannot read the cell ({e}); a non-finite number cannot be stored as JSON, and a cell \
+                 written by another version of the experiment must be removed (or rerun with --fresh)",
+                path.display()
+            ))
+        })?;
+        if cell.experiment != self.name
+            || cell.profile != self.profile
+            || cell.call != call
+            || cell.config != config
+            || cell.seed != seed
+        {
+            return Err(XtaskError::Sweep(format!(
+                "{}: holds cell {}/{}/call {}/`{}`/seed {}, not {}/{}/call {call}/`{config}`/seed {seed}",
+                path.display(),
+                cell.experiment,
+                cell.profile.name(),
+                cell.call,
+                cell.config,
+                cell.seed,
+                self.name,
+                self.profile.name(),
+            )));
+        }
+        Ok(cell.value)
+    }
+
+    fn progress_message(&self) {
+        let c = &self.cells;
+        let (computed, reused) = (
+            c.computed.load(Ordering::SeqCst),
+            c.reused.load(Ordering::SeqCst),
+        );
+        self.progress
+            .set_message(format!("cells: {computed} run, {reused} reused"));
     }
 }
 
@@ -114,10 +437,12 @@ pub fn mean_std(v: &[f64]) -> (f64, f64) {
 }
 
 /// A temporary path beside `path` that keeps its extension (image encoders pick
-/// the format from it).
+/// the format from it), unique per process and call.
 pub fn temp_path(path: &Path) -> PathBuf {
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("out");
-    path.with_file_name(format!(".tmp-{}-{name}", std::process::id()))
+    let k = COUNTER.fetch_add(1, Ordering::SeqCst);
+    path.with_file_name(format!(".tmp-{}-{k}-{name}", std::process::id()))
 }
 
 /// Writes `bytes` to `path` through a temporary file and a rename, so a reader
@@ -142,58 +467,220 @@ pub struct Finished {
     pub experiment: Experiment,
     pub profile: Profile,
     pub seeds: usize,
-    pub wall_s: f64,
     pub outcome: Outcome,
 }
 
-/// Runs the experiments one after another into `out`, writing each one's
-/// summary.json, metrics.csv and report.md as soon as it ends, then `out/report.md`.
-pub fn run_all(
-    experiments: &[Experiment],
-    profile: Profile,
-    seeds: usize,
-    out: &Path,
-) -> Result<Vec<Finished>> {
+/// What a sweep runs and how.
+pub struct Sweep {
+    pub experiments: Vec<Experiment>,
+    pub profile: Profile,
+    pub seeds: usize,
+    pub out: PathBuf,
+    pub policy: Policy,
+    /// The report's provenance lines.
+    pub provenance: report::Provenance,
+}
+
+/// One experiment's run: what it came to, its wall time, its cells' seconds
+/// and the cells it lacked.
+type Report = (Result<Ran>, f64, BTreeMap<String, f64>, Vec<String>);
+
+/// What one experiment's run came to.
+enum Ran {
+    Done(Box<Finished>),
+    /// Some cells are not here (a shard's share, or missing in a merge).
+    Partial,
+}
+
+/// Runs the experiments of `sweep` into `sweep.out`, cells in parallel on the
+/// global rayon pool (experiments side by side too). With every cell present it
+/// writes each experiment's summary.json, metrics.csv, report.md and plots and
+/// then `out/report.md` and `out/report.html`; a shard writes cells only. Timings
+/// go to `out/timing.json` and stderr, never into the reports. Returns the
+/// finished experiments (empty for a shard).
+pub fn run(sweep: &Sweep) -> Result<Vec<Finished>> {
+    let out = &sweep.out;
     std::fs::create_dir_all(out).map_err(XtaskError::io(out))?;
+    remove_temp_files(out)?;
     let style = ProgressStyle::with_template(
-        "{prefix:>20} [{bar:30}] {pos}/{len} {elapsed_precise} eta {eta}",
+        "{prefix:>24} [{bar:30}] {pos}/{len} {elapsed_precise} eta {eta} {msg}",
     )
-    .map_err(|e| XtaskError::Usage(format!("progress template: {e}")))?
+    .map_err(|e| XtaskError::Sweep(format!("progress template: {e}")))?
     .progress_chars("=> ");
+    let multi = MultiProgress::with_draw_target(ProgressDrawTarget::stderr());
+    let n = sweep.experiments.len();
+    let start = Instant::now();
+    let shard_mode = matches!(sweep.policy, Policy::Shard(_));
+    let results: Vec<Report> = sweep
+        .experiments
+        .par_iter()
+        .enumerate()
+        .map(|(i, e)| {
+            let progress = multi.add(
+                ProgressBar::new(1)
+                    .with_style(style.clone())
+                    .with_prefix(format!("{} ({}/{n})", e.name, i + 1)),
+            );
+            let t0 = Instant::now();
+            let (ran, cells) = run_one(sweep, e, progress.clone(), shard_mode);
+            progress.finish_and_clear();
+            multi.remove(&progress);
+            let wall = t0.elapsed().as_secs_f64();
+            let seconds = cells.seconds.lock().map(|s| s.clone()).unwrap_or_default();
+            let missing = cells.missing.lock().map(|m| m.clone()).unwrap_or_default();
+            let line = match &ran {
+                Ok(Ran::Done(f)) => format!("{} ({wall:.1} s)", report::one_line(f)),
+                Ok(Ran::Partial) => format!(
+                    "{}: {} cells run, {} reused, {} left to other shards ({wall:.1} s)",
+                    e.name,
+                    cells.computed.load(Ordering::SeqCst),
+                    cells.reused.load(Ordering::SeqCst),
+                    missing.len()
+                ),
+                Err(err) => format!("{}: error: {err}", e.name),
+            };
+            multi.suspend(|| eprintln!("{line}"));
+            (ran, wall, seconds, missing)
+        })
+        .collect();
+
+    let mut timing = serde_json::Map::new();
     let mut done = Vec::new();
-    for (i, e) in experiments.iter().enumerate() {
-        let dir = out.join(e.name);
-        std::fs::create_dir_all(&dir).map_err(XtaskError::io(&dir))?;
-        let progress = ProgressBar::new(1)
-            .with_style(style.clone())
-            .with_prefix(format!("{} ({}/{})", e.name, i + 1, experiments.len()));
-        let ctx = RunCtx {
-            name: e.name,
-            profile,
-            seeds,
-            dir: dir.clone(),
-            progress: progress.clone(),
+    let mut missing_all = Vec::new();
+    let mut first_err = None;
+    for (e, (ran, wall, seconds, missing)) in sweep.experiments.iter().zip(results) {
+        timing.insert(
+            e.name.to_string(),
+            serde_json::json!({"wall_s": wall, "cell_s": seconds}),
+        );
+        match ran {
+            Ok(Ran::Done(f)) => done.push(*f),
+            Ok(Ran::Partial) => missing_all.extend(missing),
+            Err(err) => {
+                first_err.get_or_insert(err);
+            }
+        }
+    }
+    timing.insert(
+        "total_wall_s".into(),
+        serde_json::json!(start.elapsed().as_secs_f64()),
+    );
+    write_atomic(
+        &out.join("timing.json"),
+        serde_json::to_string_pretty(&timing)?.as_bytes(),
+    )?;
+    if let Some(err) = first_err {
+        return Err(err);
+    }
+    if shard_mode {
+        return Ok(Vec::new());
+    }
+    if !missing_all.is_empty() {
+        return Err(XtaskError::MissingCells(missing_all));
+    }
+    report::write_joint(out, &done, &sweep.provenance)?;
+    Ok(done)
+}
+
+/// Runs one experiment; a shard's experiment aggregates into a scratch folder
+/// that is removed (a shard writes cells only).
+fn run_one(
+    sweep: &Sweep,
+    e: &Experiment,
+    progress: ProgressBar,
+    shard: bool,
+) -> (Result<Ran>, Cells) {
+    let base = sweep.out.join(e.name);
+    let cells = Cells {
+        dir: base.join("cells"),
+        work: base.join("work"),
+        policy: sweep.policy,
+        calls: AtomicUsize::new(0),
+        computed: AtomicUsize::new(0),
+        reused: AtomicUsize::new(0),
+        missing: Mutex::new(Vec::new()),
+        seconds: Mutex::new(BTreeMap::new()),
+    };
+    let dir = if shard {
+        sweep.out.join(".shard-scratch").join(e.name)
+    } else {
+        base.clone()
+    };
+    let ctx = RunCtx {
+        name: e.name,
+        profile: sweep.profile,
+        seeds: sweep.seeds,
+        dir: dir.clone(),
+        progress,
+        cells,
+    };
+    let ran = (|| -> Result<Ran> {
+        for d in [&dir, &ctx.cells.dir] {
+            std::fs::create_dir_all(d).map_err(XtaskError::io(d))?;
+            remove_temp_files(d)?;
+        }
+        let outcome = match (e.run)(&ctx) {
+            Ok(o) => o,
+            Err(XtaskError::CellsMissing { .. }) => return Ok(Ran::Partial),
+            Err(err) => return Err(err),
         };
-        let start = Instant::now();
-        let outcome = (e.run)(&ctx);
-        progress.finish_and_clear();
-        let outcome = outcome?;
+        if shard {
+            return Ok(Ran::Partial);
+        }
+        let work = &ctx.cells.work;
+        if work.exists() {
+            std::fs::remove_dir_all(work).map_err(XtaskError::io(work))?;
+        }
         let finished = Finished {
             experiment: *e,
-            profile,
-            seeds,
-            wall_s: start.elapsed().as_secs_f64(),
+            profile: sweep.profile,
+            seeds: sweep.seeds,
             outcome,
         };
         report::write_experiment(&dir, &finished)?;
-        eprintln!("{}", report::one_line(&finished));
-        done.push(finished);
+        Ok(Ran::Done(Box::new(finished)))
+    })();
+    if shard {
+        let _ = std::fs::remove_dir_all(&dir);
+        let _ = std::fs::remove_dir(sweep.out.join(".shard-scratch"));
     }
-    write_atomic(
-        &out.join("report.md"),
-        report::joint_markdown(&done).as_bytes(),
-    )?;
-    Ok(done)
+    let RunCtx { cells, .. } = ctx;
+    (ran, cells)
+}
+
+/// Removes the temporary files a killed run left in `dir` (not below it).
+fn remove_temp_files(dir: &Path) -> Result<()> {
+    for e in std::fs::read_dir(dir).map_err(XtaskError::io(dir))? {
+        let p = e.map_err(XtaskError::io(dir))?.path();
+        if p.is_file()
+            && p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with(".tmp-"))
+        {
+            std::fs::remove_file(&p).map_err(XtaskError::io(&p))?;
+        }
+    }
+    Ok(())
+}
+
+/// The stored cells of experiment `name` under `out` (file paths, sorted).
+pub fn stored_cells(out: &Path, name: &str) -> Result<Vec<PathBuf>> {
+    let dir = out.join(name).join("cells");
+    if !dir.is_dir() {
+        return Ok(Vec::new());
+    }
+    let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .map_err(XtaskError::io(&dir))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension().is_some_and(|x| x == "json")
+                && p.file_name()
+                    .and_then(|n| n.to_str())
+                    .is_some_and(|n| !n.starts_with(".tmp-"))
+        })
+        .collect();
+    v.sort();
+    Ok(v)
 }
 
 #[cfg(test)]
@@ -227,7 +714,39 @@ mod tests {
         let p = dir.join("a.json");
         write_atomic(&p, b"{}").unwrap();
         assert_eq!(std::fs::read(&p).unwrap(), b"{}");
-        assert!(!temp_path(&p).exists());
+        let left: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
+        assert_eq!(left.len(), 1);
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn shard_specs_parse_and_reject() {
+        assert_eq!("2/4".parse::<Shard>(), Ok(Shard { index: 2, count: 4 }));
+        for bad in ["0/4", "5/4", "1/0", "a/2", "2", "1/2/3", "-1/2", ""] {
+            assert!(bad.parse::<Shard>().is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn shards_split_every_call_evenly() {
+        for count in 1..5 {
+            let mut per = vec![0usize; count];
+            for i in 0..12 {
+                per[shard_of("svgd-mvn", 1, i, count)] += 1;
+            }
+            assert!(per.iter().all(|&p| p == 12 / count || p == 12 / count + 1));
+        }
+    }
+
+    #[test]
+    fn cell_names_are_safe_and_distinct() {
+        assert_eq!(cell_stem(0, "", 3), "c0-s3");
+        assert_eq!(cell_stem(1, "alpha_0.5", 2), "c1-alpha_0.5-s2");
+        let a = cell_stem(0, "a b", 0);
+        let b = cell_stem(0, "a/b", 0);
+        assert_ne!(a, b);
+        assert!(a
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "._~-".contains(c)));
     }
 }

@@ -45,7 +45,7 @@ fn bayeslr(ctx: &RunCtx) -> Result<Outcome> {
     ctx.progress.set_length((ctx.seeds * 2 * iterations) as u64);
     let data = Dataset::wine_quality_binary();
     let mut table = Table::new(&["seed", "test_accuracy", "map_accuracy"]);
-    let per_seed = ctx.over_seeds(|seed, rng| {
+    let per_seed = ctx.over_seeds(|_seed, rng| {
         let (train, test) = data.split(0.2, rng)?;
         let st = Standardizer::fit(&train);
         let (train, test) = (
@@ -88,9 +88,11 @@ fn bayeslr(ctx: &RunCtx) -> Result<Outcome> {
             ctx.progress.inc(1);
         }
         let map_acc = BayesLogReg::accuracy(&map, &test)?;
-        table.push(vec![seed as f64, acc, map_acc]);
         Ok((acc, map_acc))
     })?;
+    for (seed, r) in per_seed.iter().enumerate() {
+        table.push(vec![seed as f64, r.0, r.1]);
+    }
     let accs: Vec<f64> = per_seed.iter().map(|r| r.0).collect();
     let maps: Vec<f64> = per_seed.iter().map(|r| r.1).collect();
     let map_mean = crate::sweep::mean_std(&maps).0;
@@ -135,9 +137,8 @@ fn bnn(ctx: &RunCtx) -> Result<Outcome> {
     ctx.progress.set_length((splits * iterations) as u64);
     let data = Dataset::wine_quality();
     let mut table = Table::new(&["split", "rmse", "test_ll"]);
-    let mut results = Vec::with_capacity(splits);
-    for split in 0..splits as u64 {
-        let rng = &mut ctx.rng(split);
+    // Split `s` is seed `s`'s cell.
+    let results = ctx.over_seeds_n(splits, |_split, rng| {
         let (train_all, test) = data.split(0.1, rng)?;
         let st = Standardizer::fit(&train_all);
         let train_all = st.apply(&train_all, true);
@@ -158,9 +159,12 @@ fn bnn(ctx: &RunCtx) -> Result<Outcome> {
             theta = svgd.step(&theta, &model.batch(&b)?)?.0;
             ctx.progress.inc(1);
         }
-        let (rmse, ll) = bnn_evaluate(&model, &theta, &dev, &test, st.y_mean, st.y_std)?;
-        table.push(vec![split as f64, rmse, ll]);
-        results.push((rmse, ll));
+        Ok(bnn_evaluate(
+            &model, &theta, &dev, &test, st.y_mean, st.y_std,
+        )?)
+    })?;
+    for (split, r) in results.iter().enumerate() {
+        table.push(vec![split as f64, r.0, r.1]);
     }
     let rmses: Vec<f64> = results.iter().map(|r| r.0).collect();
     let lls: Vec<f64> = results.iter().map(|r| r.1).collect();

@@ -8,6 +8,7 @@
 
 pub mod bayes;
 pub mod pg;
+pub mod selftest;
 pub mod svgd;
 
 use crate::error::Result;
@@ -33,7 +34,15 @@ pub fn registry() -> Vec<Experiment> {
     all.extend(svgd::experiments());
     all.extend(bayes::experiments());
     all.extend(pg::experiments());
+    if selftest::enabled() {
+        all.extend(selftest::experiments());
+    }
     all
+}
+
+/// Whether `name` is a test-only experiment (registered with `STEINRL_SELFTEST=1`).
+pub fn is_hidden(name: &str) -> bool {
+    selftest::experiments().iter().any(|e| e.name == name)
 }
 
 /// Looks experiments up by name; unknown names are returned as the error.

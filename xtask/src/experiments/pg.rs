@@ -37,28 +37,25 @@ fn pg_sanity(ctx: &RunCtx) -> Result<Outcome> {
     let a2c = A2cParams::default().check().map_err(pg_err)?;
     let reinforce = ReinforceParams::default().check().map_err(pg_err)?;
     let ppo = PpoParams::pendulum().check().map_err(pg_err)?;
-    let mut table = Table::new(&[
-        "seed",
-        "a2c_cartpole",
-        "reinforce_cartpole",
-        "ppo_pendulum",
-        "a2c_sps",
-        "ppo_sps",
-    ]);
+    // Steps per second depend on the machine, so they stay out of the cells and
+    // the report (timing.json has each cell's seconds).
     let rows = ctx.over_seeds(|seed, _rng| {
         let r = train_a2c("CartPole-v1", &a2c, seed, a2c_steps, None).map_err(pg_err)?;
-        let (a, a_sps) = (final_eval(&r, "CartPole-v1")?, r.sps);
+        let a = final_eval(&r, "CartPole-v1")?;
         ctx.progress.inc(1);
         let r = train_reinforce("CartPole-v1", &reinforce, seed, reinforce_steps, None)
             .map_err(pg_err)?;
         let re = final_eval(&r, "CartPole-v1")?;
         ctx.progress.inc(1);
         let r = train_ppo("Pendulum-v1", &ppo, seed, ppo_steps, None).map_err(pg_err)?;
-        let (p, p_sps) = (final_eval(&r, "Pendulum-v1")?, r.sps);
+        let p = final_eval(&r, "Pendulum-v1")?;
         ctx.progress.inc(1);
-        table.push(vec![seed as f64, a, re, p, a_sps, p_sps]);
         Ok((a, re, p))
     })?;
+    let mut table = Table::new(&["seed", "a2c_cartpole", "reinforce_cartpole", "ppo_pendulum"]);
+    for (seed, r) in rows.iter().enumerate() {
+        table.push(vec![seed as f64, r.0, r.1, r.2]);
+    }
     let col = |f: fn(&(f64, f64, f64)) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
     let mut out = Outcome {
         table,

@@ -106,21 +106,23 @@ fn mvn(ctx: &RunCtx) -> Result<Outcome> {
         let m = column_mean(p);
         ((m[0] - mean[0]).powi(2) + (m[1] - mean[1]).powi(2)).sqrt()
     };
+    // Per seed: (mean error, covariance error, metrics.csv rows).
     let per_seed = ctx.over_seeds(|seed, rng| {
         let x0 = normal(rng, &[n, 2], 0.0, 1.0, DType::F64, &Device::Cpu)?;
         let mut svgd = authors_svgd(step)?;
-        let record = |t: usize, x: &Tensor, table: &mut Table| -> Result<()> {
+        let mut trace: Vec<Vec<f64>> = Vec::new();
+        let mut record = |t: usize, x: &Tensor| -> Result<()> {
             let p = rows(x)?;
             let m = column_mean(&p);
-            table.push(vec![seed as f64, t as f64, err(&p), m[0], m[1]]);
+            trace.push(vec![seed as f64, t as f64, err(&p), m[0], m[1]]);
             Ok(())
         };
-        record(0, &x0, &mut table)?;
+        record(0, &x0)?;
         let mut x = x0;
         for t in 1..=iterations {
             x = svgd.step(&x, &target)?.0;
             if t % every == 0 {
-                record(t, &x, &mut table)?;
+                record(t, &x)?;
             }
             ctx.progress.inc(1);
         }
@@ -139,8 +141,11 @@ fn mvn(ctx: &RunCtx) -> Result<Outcome> {
             .map(|(i, j)| (c[i][j] - cov[i][j]).powi(2))
             .sum::<f64>()
             .sqrt();
-        Ok((finite(err(&p), "mean error")?, cov_err))
+        Ok((finite(err(&p), "mean error")?, cov_err, trace))
     })?;
+    for r in &per_seed {
+        table.rows.extend(r.2.iter().cloned());
+    }
     let mean_errors: Vec<f64> = per_seed.iter().map(|r| r.0).collect();
     let cov_errors: Vec<f64> = per_seed.iter().map(|r| r.1).collect();
 
@@ -182,6 +187,7 @@ fn mvn(ctx: &RunCtx) -> Result<Outcome> {
 
 const GMM_SNAPSHOTS: [usize; 6] = [0, 50, 75, 100, 150, 500];
 
+#[derive(serde::Serialize, serde::Deserialize)]
 struct Moments {
     mean: f64,
     var: f64,
@@ -205,41 +211,56 @@ fn gmm1d(ctx: &RunCtx) -> Result<Outcome> {
     ctx.progress.set_length((ctx.seeds * iterations) as u64);
 
     let mut table = Table::new(&["seed", "iteration", "mean", "var", "frac_pos", "ksd"]);
-    let mut snapshots: Vec<HistPanel> = Vec::new();
+    // Per seed: (final moments, KSD, exact-sample KSD, IMQ KSDs, metrics.csv rows,
+    // the particles at each snapshot (seed 0 only, for the plot)).
     let per_seed = ctx.over_seeds(|seed, rng| {
         let x0 = normal(rng, &[n, 1], -10.0, 1.0, DType::F64, &Device::Cpu)?;
         let mut svgd = authors_svgd(step)?;
-        let mut record = |t: usize, x: &Tensor, table: &mut Table| -> Result<Moments> {
+        let mut trace: Vec<Vec<f64>> = Vec::new();
+        let mut snaps: Vec<(usize, Vec<f64>)> = Vec::new();
+        let mut record = |t: usize, x: &Tensor| -> Result<Moments> {
             let v: Vec<f64> = x.flatten_all()?.to_vec1::<f64>()?;
             let m = moments(&v);
             let k = ksd_u(x, &target)?;
-            table.push(vec![seed as f64, t as f64, m.mean, m.var, m.frac_pos, k]);
+            trace.push(vec![seed as f64, t as f64, m.mean, m.var, m.frac_pos, k]);
             if seed == 0 {
-                snapshots.push(HistPanel {
-                    title: format!("iteration {t}"),
-                    samples: v,
-                });
+                snaps.push((t, v));
             }
             Ok(m)
         };
-        record(0, &x0, &mut table)?;
+        record(0, &x0)?;
         let mut x = x0;
         for t in 1..=iterations {
             x = svgd.step(&x, &target)?.0;
             if GMM_SNAPSHOTS.contains(&t) && t != iterations {
-                record(t, &x, &mut table)?;
+                record(t, &x)?;
             }
             ctx.progress.inc(1);
         }
-        let m = record(iterations, &x, &mut table)?;
+        let m = record(iterations, &x)?;
         let k = ksd_u(&x, &target)?;
         let exact = target.sample(rng, n, DType::F64, &Device::Cpu)?;
         let k_exact = ksd_u(&exact, &target)?;
         let imq = [ksd_imq(&x, &target)?, ksd_imq(&exact, &target)?];
-        Ok((m, finite(k, "KSD")?, k_exact, imq))
+        Ok((m, finite(k, "KSD")?, k_exact, imq, trace, snaps))
     })?;
+    let mut snapshots: Vec<HistPanel> = Vec::new();
+    for r in &per_seed {
+        table.rows.extend(r.4.iter().cloned());
+        snapshots.extend(r.5.iter().map(|(t, v)| HistPanel {
+            title: format!("iteration {t}"),
+            samples: v.clone(),
+        }));
+    }
 
-    type Row = (Moments, f64, f64, [f64; 2]);
+    type Row = (
+        Moments,
+        f64,
+        f64,
+        [f64; 2],
+        Vec<Vec<f64>>,
+        Vec<(usize, Vec<f64>)>,
+    );
     let col = |f: &dyn Fn(&Row) -> f64| per_seed.iter().map(f).collect::<Vec<f64>>();
     let mut out = Outcome {
         table,
@@ -477,7 +498,6 @@ fn amortized_2d(ctx: &RunCtx) -> Result<Outcome> {
         header,
         rows: Vec::new(),
     };
-    let mut plot_points: Vec<(f64, f64)> = Vec::new();
     let evaluate =
         |net: &Mlp, rng: &mut rand_chacha::ChaCha8Rng| -> Result<(f64, Vec<f64>, Vec<Vec<f64>>)> {
             let xi = randn(rng, &[eval_n, 2], DType::F32, &Device::Cpu)?;
@@ -486,7 +506,10 @@ fn amortized_2d(ctx: &RunCtx) -> Result<Outcome> {
             let p = rows(&x)?;
             Ok((k, mode_shares(&p, &centres), p))
         };
+    // Per seed: (KSD, mode shares, exact-sample KSD, initial KSD, metrics.csv
+    // rows, the final samples (seed 0 only, for the plot)).
     let per_seed = ctx.over_seeds(|seed, rng| {
+        let mut trace: Vec<Vec<f64>> = Vec::new();
         let net = Mlp::new(&[2, hidden, hidden, 2], out_gain, skip, rng)?;
         let mut opt = candle_nn::AdamW::new(
             net.vars.clone(),
@@ -506,7 +529,7 @@ fn amortized_2d(ctx: &RunCtx) -> Result<Outcome> {
                 }
                 let mut row = vec![seed as f64, t as f64, k];
                 row.extend(shares);
-                table.push(row);
+                trace.push(row);
             }
             let xi = randn(rng, &[batch, 2], DType::F32, &Device::Cpu)?;
             let samples = net.forward(&xi)?;
@@ -516,14 +539,21 @@ fn amortized_2d(ctx: &RunCtx) -> Result<Outcome> {
         let (k, shares, p) = evaluate(&net, rng)?;
         let mut row = vec![seed as f64, steps as f64, k];
         row.extend(shares.iter().copied());
-        table.push(row);
-        if seed == 0 {
-            plot_points = p.iter().map(|r| (r[0], r[1])).collect();
-        }
+        trace.push(row);
+        let points: Vec<(f64, f64)> = if seed == 0 {
+            p.iter().map(|r| (r[0], r[1])).collect()
+        } else {
+            Vec::new()
+        };
         let exact = target.sample(rng, eval_n, DType::F64, &Device::Cpu)?;
         let k_exact = ksd_u(&exact, &target)?;
-        Ok((finite(k, "KSD")?, shares, k_exact, k_init))
+        Ok((finite(k, "KSD")?, shares, k_exact, k_init, trace, points))
     })?;
+    let mut plot_points: Vec<(f64, f64)> = Vec::new();
+    for r in &per_seed {
+        table.rows.extend(r.4.iter().cloned());
+        plot_points.extend(r.5.iter().copied());
+    }
 
     let mut out = Outcome {
         table,
