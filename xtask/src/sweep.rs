@@ -633,6 +633,19 @@ pub fn run(sweep: &Sweep) -> Result<Vec<Finished>> {
     let multi = MultiProgress::with_draw_target(ProgressDrawTarget::stderr());
     let n = sweep.experiments.len();
     let start = Instant::now();
+    eprintln!(
+        "{n} experiment{}, profile {}, seeds 0..{}, {}, cells in parallel on {} threads, into {}",
+        if n == 1 { "" } else { "s" },
+        sweep.profile.name(),
+        sweep.seeds,
+        match sweep.policy {
+            Policy::All => "every cell not stored yet".to_string(),
+            Policy::Shard(s) => format!("shard {s} of the cells not stored yet"),
+            Policy::LoadOnly => "stored cells only".to_string(),
+        },
+        rayon::current_num_threads(),
+        out.display()
+    );
     let shard_mode = matches!(sweep.policy, Policy::Shard(_));
     let results: Vec<Report> = sweep
         .experiments

@@ -2,8 +2,8 @@
 //! test-only `selftest-sweep` experiment (2 configs x 3 seeds, each cell a
 //! 10-step chain that checkpoints every step): a run killed with SIGKILL and
 //! resumed, and a run split into two shards and merged, write the same output
-//! tree, byte for byte, as an uninterrupted run (timing.json aside); bad input
-//! exits 2 and writes nothing.
+//! tree, byte for byte, as an uninterrupted run (timing.json aside), whatever
+//! the thread count; bad input exits 2 and writes nothing.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -38,8 +38,14 @@ fn run(mut c: Command) -> Output {
 }
 
 fn reproduce(ms: u64, out: &Path, extra: &[&str]) -> Output {
+    reproduce_on(2, ms, out, extra)
+}
+
+/// `reproduce` with `threads` threads in the pool.
+fn reproduce_on(threads: usize, ms: u64, out: &Path, extra: &[&str]) -> Output {
     let mut c = xtask(ms);
-    c.args(["reproduce", NAME, "--seeds", "3", "--out"])
+    c.env("STEINRL_THREADS", threads.to_string())
+        .args(["reproduce", NAME, "--seeds", "3", "--out"])
         .arg(out)
         .args(extra);
     run(c)
@@ -171,8 +177,9 @@ fn two_shards_merged_write_the_unsharded_report() {
         root.join("merged"),
     );
     ok(&reproduce(2, &whole, &[]));
-    ok(&reproduce(2, &s1, &["--shard", "1/2"]));
-    ok(&reproduce(2, &s2, &["--shard", "2/2"]));
+    // The shards run on one thread, the whole sweep on two.
+    ok(&reproduce_on(1, 2, &s1, &["--shard", "1/2"]));
+    ok(&reproduce_on(1, 2, &s2, &["--shard", "2/2"]));
     assert_eq!(cells(&s1) + cells(&s2), 6);
     assert!(cells(&s1) > 0 && cells(&s2) > 0);
     for s in [&s1, &s2] {
