@@ -3,6 +3,7 @@
 //! line and its validation: usage errors exit 2 before anything is written.
 
 mod bench;
+mod cell_json;
 mod error;
 mod experiments;
 mod report;

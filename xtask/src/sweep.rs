@@ -369,15 +369,13 @@ impl RunCtx {
         config: &str,
         seed: u64,
     ) -> Result<T> {
-        let cell: CellFile<T> = serde_json::from_slice::<serde_json::Value>(bytes)
-            .and_then(|v| CellFile::<T>::deserialize(lenient::Lenient(v)))
-            .map_err(|e| {
-                XtaskError::Sweep(format!(
-                    "{}: cannot read the cell ({e}); a cell written by another version of the \
+        let cell: CellFile<T> = crate::cell_json::from_slice(bytes).map_err(|e| {
+            XtaskError::Sweep(format!(
+                "{}: cannot read the cell ({e}); a cell written by another version of the \
                      experiment must be removed (or rerun with --fresh)",
-                    path.display()
-                ))
-            })?;
+                path.display()
+            ))
+        })?;
         if cell.experiment != self.name
             || cell.profile != self.profile
             || cell.call != call
@@ -407,127 +405,6 @@ impl RunCtx {
         );
         self.progress
             .set_message(format!("cells: {computed} run, {reused} reused"));
-    }
-}
-
-/// Reading cells back. JSON has no NaN or infinity: serde_json writes them as
-/// `null`, and this deserializer reads a `null` where a float is expected as NaN
-/// (so an infinity comes back as NaN). Everything else is serde_json's own
-/// reading of a `Value`.
-mod lenient {
-    use serde::de::{self, DeserializeSeed, Error as _, MapAccess, SeqAccess, Visitor};
-    use serde::Deserializer;
-    use serde_json::{Error, Value};
-
-    pub struct Lenient(pub Value);
-
-    impl<'de> Deserializer<'de> for Lenient {
-        type Error = Error;
-
-        fn deserialize_any<V: Visitor<'de>>(self, v: V) -> Result<V::Value, Error> {
-            match self.0 {
-                Value::Array(a) => v.visit_seq(Seq(a.into_iter())),
-                Value::Object(m) => v.visit_map(Map {
-                    it: m.into_iter(),
-                    value: None,
-                }),
-                other => other.deserialize_any(v),
-            }
-        }
-
-        fn deserialize_f64<V: Visitor<'de>>(self, v: V) -> Result<V::Value, Error> {
-            match self.0 {
-                Value::Null => v.visit_f64(f64::NAN),
-                other => other.deserialize_f64(v),
-            }
-        }
-
-        fn deserialize_f32<V: Visitor<'de>>(self, v: V) -> Result<V::Value, Error> {
-            match self.0 {
-                Value::Null => v.visit_f32(f32::NAN),
-                other => other.deserialize_f32(v),
-            }
-        }
-
-        fn deserialize_option<V: Visitor<'de>>(self, v: V) -> Result<V::Value, Error> {
-            match self.0 {
-                Value::Null => v.visit_none(),
-                other => v.visit_some(Lenient(other)),
-            }
-        }
-
-        fn deserialize_newtype_struct<V: Visitor<'de>>(
-            self,
-            _name: &'static str,
-            v: V,
-        ) -> Result<V::Value, Error> {
-            v.visit_newtype_struct(self)
-        }
-
-        fn deserialize_enum<V: Visitor<'de>>(
-            self,
-            name: &'static str,
-            variants: &'static [&'static str],
-            v: V,
-        ) -> Result<V::Value, Error> {
-            self.0.deserialize_enum(name, variants, v)
-        }
-
-        serde::forward_to_deserialize_any! {
-            bool i8 i16 i32 i64 i128 u8 u16 u32 u64 u128 char str string bytes byte_buf
-            unit unit_struct seq tuple tuple_struct map struct identifier ignored_any
-        }
-    }
-
-    struct Seq(std::vec::IntoIter<Value>);
-
-    impl<'de> SeqAccess<'de> for Seq {
-        type Error = Error;
-
-        fn next_element_seed<S: DeserializeSeed<'de>>(
-            &mut self,
-            seed: S,
-        ) -> Result<Option<S::Value>, Error> {
-            self.0
-                .next()
-                .map(|v| seed.deserialize(Lenient(v)))
-                .transpose()
-        }
-
-        fn size_hint(&self) -> Option<usize> {
-            Some(self.0.len())
-        }
-    }
-
-    struct Map {
-        it: serde_json::map::IntoIter,
-        value: Option<Value>,
-    }
-
-    impl<'de> MapAccess<'de> for Map {
-        type Error = Error;
-
-        fn next_key_seed<K: DeserializeSeed<'de>>(
-            &mut self,
-            seed: K,
-        ) -> Result<Option<K::Value>, Error> {
-            match self.it.next() {
-                Some((k, v)) => {
-                    self.value = Some(v);
-                    seed.deserialize(de::value::StringDeserializer::<Error>::new(k))
-                        .map(Some)
-                }
-                None => Ok(None),
-            }
-        }
-
-        fn next_value_seed<S: DeserializeSeed<'de>>(&mut self, seed: S) -> Result<S::Value, Error> {
-            let v = self
-                .value
-                .take()
-                .ok_or_else(|| Error::custom("a map value without its key"))?;
-            seed.deserialize(Lenient(v))
-        }
     }
 }
 
@@ -872,55 +749,6 @@ mod tests {
             }
             assert!(per.iter().all(|&p| p == 12 / count || p == 12 / count + 1));
         }
-    }
-
-    #[test]
-    fn cells_read_back_nan_as_nan_and_everything_else_as_written() {
-        #[derive(Serialize, Deserialize, Debug, PartialEq)]
-        enum Kind {
-            A,
-            B(u32),
-        }
-        #[derive(Serialize, Deserialize, Debug)]
-        struct Cell {
-            x: f64,
-            pairs: Vec<(f64, f64)>,
-            fixed: [f64; 2],
-            maybe: Option<f64>,
-            none: Option<f64>,
-            kinds: Vec<Kind>,
-            name: String,
-            n: u64,
-            map: BTreeMap<String, Vec<f32>>,
-        }
-        let c = Cell {
-            x: f64::NAN,
-            pairs: vec![(1.5, f64::INFINITY), (-0.1, 2.0)],
-            fixed: [0.1 + 0.2, -3.0],
-            maybe: Some(0.25),
-            none: None,
-            kinds: vec![Kind::A, Kind::B(7)],
-            name: "a/b".into(),
-            n: u64::MAX,
-            map: [("k".to_string(), vec![f32::NAN, 1.0])]
-                .into_iter()
-                .collect(),
-        };
-        let bytes = serde_json::to_vec(&c).unwrap();
-        let v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
-        let back = Cell::deserialize(lenient::Lenient(v)).unwrap();
-        assert!(back.x.is_nan());
-        assert_eq!(back.pairs[0].0, 1.5);
-        assert!(back.pairs[0].1.is_nan());
-        assert_eq!(back.pairs[1], (-0.1, 2.0));
-        assert_eq!(back.fixed, [0.1 + 0.2, -3.0]);
-        assert_eq!((back.maybe, back.none), (Some(0.25), None));
-        assert_eq!(back.kinds, vec![Kind::A, Kind::B(7)]);
-        assert_eq!((back.name.as_str(), back.n), ("a/b", u64::MAX));
-        assert!(back.map["k"][0].is_nan() && back.map["k"][1] == 1.0);
-        // A missing field is still an error.
-        let v = serde_json::json!({"x": 1.0});
-        assert!(Cell::deserialize(lenient::Lenient(v)).is_err());
     }
 
     #[test]
