@@ -29,6 +29,11 @@ pub fn registry() -> Vec<Bench> {
         run: pg,
     },
     Bench {
+        name: "svpg",
+        description: "SVPG with A2C on cartpole swing-up at the paper's scale (10,000 samples per agent, 100-50-25 tanh): seconds per iteration for 16 agents, then for 2 to 64 agents",
+        run: svpg,
+    },
+    Bench {
         name: "svgd-parts",
         description: "where an n = 1000, d = 10 direction's time goes: RBF with a fixed bandwidth, RBF with the median, the whole direction",
         run: svgd_parts,
@@ -181,6 +186,49 @@ fn pg() -> Result<()> {
             "sps": r.sps.round(),
             "ms_per_update": (r.ms_per_update * 1e3).round() / 1e3,
             "threads_candle": 1,
+        });
+        println!("{line}");
+    }
+    Ok(())
+}
+
+/// Seconds per SVPG iteration (A2C, swing-up, the paper's 10,000 samples per
+/// agent as 20 copies x 500 steps), the median of a few iterations after one
+/// warm-up, for the paper's 16 agents and then 2 to 64.
+fn svpg() -> Result<()> {
+    use stein_svpg::{Svpg, SvpgParams};
+    let svpg_err = |e: stein_svpg::SvpgError| XtaskError::Library(format!("stein-svpg: {e}"));
+    for agents in [16usize, 2, 4, 8, 32, 64] {
+        let params = SvpgParams {
+            num_particles: agents,
+            ..SvpgParams::default()
+        }
+        .check()
+        .map_err(svpg_err)?;
+        let est = stein_pg::A2cParams::default()
+            .check()
+            .map_err(|e| XtaskError::Library(format!("stein-pg: {e}")))?;
+        let mut run = Svpg::new("RllabCartpoleSwingup-v0", &params, est, 0).map_err(svpg_err)?;
+        run.step().map_err(svpg_err)?;
+        let repeats = if agents >= 32 { 2 } else { 3 };
+        let mut secs = Vec::new();
+        for _ in 0..repeats {
+            let t = Instant::now();
+            run.step().map_err(svpg_err)?;
+            secs.push(t.elapsed().as_secs_f64());
+        }
+        secs.sort_by(f64::total_cmp);
+        let s = secs[secs.len() / 2];
+        let steps = params.steps_per_iteration();
+        let line = json!({
+            "bench": "svpg_iteration",
+            "env": "RllabCartpoleSwingup-v0",
+            "estimator": "a2c",
+            "agents": agents,
+            "samples_per_agent": steps / agents,
+            "s_per_iteration": (s * 1e3).round() / 1e3,
+            "sps": (steps as f64 / s).round(),
+            "repeats": repeats,
         });
         println!("{line}");
     }

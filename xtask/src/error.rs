@@ -8,6 +8,9 @@ pub enum XtaskError {
     /// Bad command-line input (unknown experiment, bad value): exit code 2.
     #[error("{0}")]
     Usage(String),
+    /// A library crate's error while running (exit code 1), with the crate's name.
+    #[error("{0}")]
+    Library(String),
     #[error("stein-ops: {0}")]
     Ops(#[from] stein_ops::OpsError),
     #[error("stein-kernels: {0}")]

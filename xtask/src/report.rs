@@ -546,6 +546,137 @@ pub fn scatter(
     })
 }
 
+/// One learning curve: the mean over seeds with a band (e.g. min to max).
+pub struct Curve {
+    pub label: String,
+    /// `(x, mean, low, high)` per point.
+    pub points: Vec<(f64, f64, f64, f64)>,
+}
+
+impl Curve {
+    /// The mean, min and max over seeds of per-seed series `runs[seed][i]` at
+    /// `x[i]`; points where no seed has a finite value are left out.
+    pub fn over_seeds(label: &str, x: &[f64], runs: &[Vec<f64>]) -> Self {
+        let points = x
+            .iter()
+            .enumerate()
+            .filter_map(|(i, &xi)| {
+                let v: Vec<f64> = runs
+                    .iter()
+                    .filter_map(|r| r.get(i).copied())
+                    .filter(|v| v.is_finite())
+                    .collect();
+                if v.is_empty() {
+                    return None;
+                }
+                let mean = v.iter().sum::<f64>() / v.len() as f64;
+                let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+                let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                Some((xi, mean, lo, hi))
+            })
+            .collect();
+        Curve {
+            label: label.to_string(),
+            points,
+        }
+    }
+}
+
+/// Learning curves, one panel per `(title, curves)`, side by side: each curve
+/// its mean as a line over a translucent band.
+pub fn curve_panels(
+    path: &Path,
+    panels: &[(String, Vec<Curve>)],
+    x_label: &str,
+    y_label: &str,
+) -> Result<bool> {
+    const COLOURS: [RGBColor; 6] = [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(214, 39, 40),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+    ];
+    let size = (480 * panels.len().max(1) as u32, 360);
+    png(path, size, |root, text| {
+        let areas = root.split_evenly((1, panels.len().max(1)));
+        for (area, (title, curves)) in areas.iter().zip(panels) {
+            let all = curves.iter().flat_map(|c| c.points.iter());
+            let (mut x0, mut x1, mut y0, mut y1) = (
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+            );
+            for &(x, _, lo, hi) in all {
+                x0 = x0.min(x);
+                x1 = x1.max(x);
+                y0 = y0.min(lo);
+                y1 = y1.max(hi);
+            }
+            if !(x0.is_finite() && y0.is_finite()) {
+                continue;
+            }
+            if x1 <= x0 {
+                x1 = x0 + 1.0;
+            }
+            let pad = ((y1 - y0) * 0.05).max(1e-6);
+            let mut builder = ChartBuilder::on(area);
+            builder.margin(10);
+            if text {
+                builder
+                    .caption(title, ("sans-serif", 18))
+                    .x_label_area_size(30)
+                    .y_label_area_size(50);
+            }
+            let mut chart = builder
+                .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))
+                .map_err(|e| e.to_string())?;
+            let mut mesh = chart.configure_mesh();
+            mesh.disable_mesh();
+            if text {
+                mesh.x_desc(x_label).y_desc(y_label);
+            } else {
+                mesh.disable_x_axis().disable_y_axis();
+            }
+            mesh.draw().map_err(|e| e.to_string())?;
+            for (k, c) in curves.iter().enumerate() {
+                let colour = COLOURS[k % COLOURS.len()];
+                let mut band: Vec<(f64, f64)> = c.points.iter().map(|p| (p.0, p.3)).collect();
+                band.extend(c.points.iter().rev().map(|p| (p.0, p.2)));
+                chart
+                    .draw_series(std::iter::once(Polygon::new(
+                        band,
+                        colour.mix(0.2).filled(),
+                    )))
+                    .map_err(|e| e.to_string())?;
+                let line = chart
+                    .draw_series(LineSeries::new(
+                        c.points.iter().map(|p| (p.0, p.1)),
+                        colour.stroke_width(2),
+                    ))
+                    .map_err(|e| e.to_string())?;
+                if text {
+                    line.label(c.label.clone()).legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
+                    });
+                }
+            }
+            if text {
+                chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.8))
+                    .border_style(BLACK)
+                    .position(SeriesLabelPosition::LowerRight)
+                    .draw()
+                    .map_err(|e| e.to_string())?;
+            }
+        }
+        Ok(())
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

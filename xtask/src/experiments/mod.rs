@@ -10,6 +10,7 @@ pub mod bayes;
 pub mod pg;
 pub mod selftest;
 pub mod svgd;
+pub mod svpg;
 
 use crate::error::Result;
 use crate::sweep::RunCtx;
@@ -34,6 +35,7 @@ pub fn registry() -> Vec<Experiment> {
     all.extend(svgd::experiments());
     all.extend(bayes::experiments());
     all.extend(pg::experiments());
+    all.extend(svpg::experiments());
     if selftest::enabled() {
         all.extend(selftest::experiments());
     }

@@ -20,7 +20,7 @@ pub fn experiments() -> Vec<Experiment> {
 }
 
 fn pg_err(e: stein_pg::PgError) -> XtaskError {
-    XtaskError::Usage(format!("stein-pg: {e}"))
+    XtaskError::Library(format!("stein-pg: {e}"))
 }
 
 /// Mean deterministic evaluation return over 10 episodes (seeded apart from training).

@@ -1,0 +1,615 @@
+//! SVPG (stein-svpg): the paper's Table 1, its temperature sweep (Fig. 4) and
+//! the easy tasks (Liu, Ramachandran, Liu & Peng 2017; REFERENCES section 4).
+//!
+//! Every cell is one run of [`Svpg`] (SVPG, or the Independent or Joint baseline
+//! from the same code) with fresh episodes each iteration, the paper's sampling,
+//! so that a cell checkpoints into its folder and a killed sweep resumes it bit
+//! for bit. After training each agent's final policy is tested on
+//! deterministic (mean-action) episodes seeded apart from training.
+
+use super::{Experiment, Metric, Outcome, Table};
+use crate::error::{Result, XtaskError};
+use crate::report::{curve_panels, Curve};
+use crate::sweep::RunCtx;
+use serde::{Deserialize, Serialize};
+use stein_ops::Schedule;
+use stein_pg::{A2cParams, PolicyGradient, ReinforceParams};
+use stein_svpg::{Method, Svpg, SvpgParams};
+
+/// The experiments of this family.
+pub fn experiments() -> Vec<Experiment> {
+    vec![
+        Experiment {
+            name: "svpg-table1",
+            description: "{A2C, REINFORCE} x {cartpole swing-up, double pendulum} x {Joint, Independent, SVPG}: best agent's test return",
+            paper: "Liu et al. 2017, Table 1 (best test return / iterations to within 5% of the maximum, 1000 iterations, 5 seeds)",
+            run: table1,
+        },
+        Experiment {
+            name: "svpg-alpha",
+            description: "SVPG-A2C on cartpole swing-up with alpha in {1, 10, 100} beside Independent",
+            paper: "Liu et al. 2017, Fig. 4: alpha = 10 best, alpha = 100 over-repels, small alpha behaves like independent agents",
+            run: alpha_sweep,
+        },
+        Experiment {
+            name: "svpg-easy",
+            description: "SVPG-A2C and Independent-A2C on rllab cartpole balancing and MountainCarContinuous-v0: iterations to solve",
+            paper: "Liu et al. 2017, section 5: the easy tasks are solved in about 20 iterations by nearly all methods",
+            run: easy,
+        },
+    ]
+}
+
+fn svpg_err(e: stein_svpg::SvpgError) -> XtaskError {
+    XtaskError::Library(format!("stein-svpg: {e}"))
+}
+
+fn pg_err(e: stein_pg::PgError) -> XtaskError {
+    XtaskError::Library(format!("stein-pg: {e}"))
+}
+
+/// The policy-gradient estimator under the Stein update.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Estimator {
+    A2c,
+    Reinforce,
+}
+
+impl Estimator {
+    fn key(self) -> &'static str {
+        match self {
+            Estimator::A2c => "a2c",
+            Estimator::Reinforce => "reinforce",
+        }
+    }
+}
+
+/// A task: its key in metric names, the registered env, its horizon.
+#[derive(Debug, Clone, Copy)]
+struct Task {
+    key: &'static str,
+    env: &'static str,
+    horizon: usize,
+}
+
+const SWINGUP: Task = Task {
+    key: "swingup",
+    env: "RllabCartpoleSwingup-v0",
+    horizon: 500,
+};
+const DPEND: Task = Task {
+    key: "dpend",
+    env: "RllabDoublePendulum-v0",
+    horizon: 500,
+};
+const BALANCE: Task = Task {
+    key: "balance",
+    env: "RllabCartpole-v0",
+    horizon: 500,
+};
+const MOUNTAIN_CAR: Task = Task {
+    key: "mountaincar",
+    env: "MountainCarContinuous-v0",
+    horizon: 999,
+};
+
+/// How large a run is.
+#[derive(Debug, Clone, Copy)]
+struct Scale {
+    agents: usize,
+    /// Episodes of the task's horizon per agent per iteration.
+    envs_per_agent: usize,
+    iterations: usize,
+    test_episodes: usize,
+    /// Adam's step on the direction (the paper does not give it).
+    policy_lr: f64,
+}
+
+impl Scale {
+    fn config(&self, out: &mut Outcome) {
+        out.config("agents", self.agents);
+        out.config("episodes_per_agent_per_iteration", self.envs_per_agent);
+        out.config("iterations", self.iterations);
+        out.config("test_episodes_per_agent", self.test_episodes);
+        out.config("policy_lr", self.policy_lr);
+    }
+}
+
+/// The paper's scale: 16 agents, 10,000 samples per agent per iteration (20
+/// episodes of 500 steps), 1000 iterations.
+const PAPER: Scale = Scale {
+    agents: 16,
+    envs_per_agent: 20,
+    iterations: 1000,
+    test_episodes: 10,
+    policy_lr: 1e-3,
+};
+
+/// The quick profile of Table 1 and the alpha sweep: 8 agents x one episode
+/// (500 samples) each x 40 iterations, with a larger Adam step so that
+/// swing-up learns something in 40 iterations.
+const QUICK: Scale = Scale {
+    agents: 8,
+    envs_per_agent: 1,
+    iterations: 40,
+    test_episodes: 3,
+    policy_lr: 5e-3,
+};
+
+/// What one cell keeps: the training curves and the final test returns.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Cell {
+    /// Best and mean agent's training return per iteration (None before any
+    /// episode ended).
+    best: Vec<Option<f64>>,
+    mean: Vec<Option<f64>>,
+    /// Each agent's mean deterministic test return after training.
+    test: Vec<f64>,
+}
+
+impl Cell {
+    fn best_test(&self) -> f64 {
+        self.test.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    fn curve(v: &[Option<f64>]) -> Vec<f64> {
+        v.iter().map(|x| x.unwrap_or(f64::NAN)).collect()
+    }
+
+    /// Iterations until the best agent's training return first comes within 5%
+    /// of its maximum over the run (the paper's second figure).
+    fn iterations_to_95(&self) -> f64 {
+        let curve = Self::curve(&self.best);
+        let max = curve.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if !max.is_finite() {
+            return f64::NAN;
+        }
+        let tol = 0.05 * max.abs();
+        curve
+            .iter()
+            .position(|&r| r >= max - tol)
+            .map_or(f64::NAN, |i| (i + 1) as f64)
+    }
+
+    /// Iterations until the best agent's training return reaches `target`.
+    fn iterations_to(&self, target: f64) -> Option<usize> {
+        self.best
+            .iter()
+            .position(|r| r.is_some_and(|r| r >= target))
+            .map(|i| i + 1)
+    }
+}
+
+/// One run of `method` with `est` on `task`, checkpointed into the cell's
+/// folder every few iterations.
+#[allow(clippy::too_many_arguments)]
+fn run_cell(
+    ctx: &RunCtx,
+    config: &str,
+    seed: u64,
+    task: Task,
+    est: Estimator,
+    method: Method,
+    alpha: f64,
+    scale: Scale,
+) -> Result<Cell> {
+    let mut params = SvpgParams {
+        method,
+        num_particles: scale.agents,
+        num_envs: scale.envs_per_agent,
+        num_steps: task.horizon,
+        alpha: Schedule::Constant(alpha),
+        ..SvpgParams::default()
+    };
+    params.policy_adam.lr = scale.policy_lr;
+    let params = params.check().map_err(svpg_err)?;
+    let checkpoint = ctx.cell_dir(config, seed)?.join("svpg.safetensors");
+    match est {
+        Estimator::A2c => {
+            // The paper's critic-based variant: GAE with lambda = 1, gamma 0.99.
+            let a2c = A2cParams {
+                gamma: 0.99,
+                gae_lambda: 1.0,
+                normalize_advantage: true,
+                ..A2cParams::default()
+            };
+            train(
+                task,
+                &params,
+                a2c.check().map_err(pg_err)?,
+                seed,
+                scale,
+                &checkpoint,
+            )
+        }
+        Estimator::Reinforce => {
+            let reinforce = ReinforceParams::default().check().map_err(pg_err)?;
+            train(task, &params, reinforce, seed, scale, &checkpoint)
+        }
+    }
+}
+
+fn train<E: PolicyGradient>(
+    task: Task,
+    params: &stein_svpg::ValidSvpgParams,
+    est: E,
+    seed: u64,
+    scale: Scale,
+    checkpoint: &std::path::Path,
+) -> Result<Cell> {
+    let mut run = Svpg::new(task.env, params, est, seed).map_err(svpg_err)?;
+    let every = (scale.iterations / 10).max(1);
+    let history = run
+        .run_resumable(scale.iterations, checkpoint, every)
+        .map_err(svpg_err)?;
+    let finite = |v: f64| v.is_finite().then_some(v);
+    let best = history.iter().map(|s| finite(s.best_return)).collect();
+    let mean = history.iter().map(|s| finite(s.mean_return)).collect();
+    let test = run
+        .evaluate(task.env, scale.test_episodes, 1_000_000 + seed, true)
+        .map_err(svpg_err)?;
+    Ok(Cell { best, mean, test })
+}
+
+/// Mean over seeds of a per-cell figure, skipping NaN (a seed that never got
+/// there); NaN if every seed is NaN.
+fn finite_mean(v: &[f64]) -> f64 {
+    let f: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    if f.is_empty() {
+        f64::NAN
+    } else {
+        f.iter().sum::<f64>() / f.len() as f64
+    }
+}
+
+/// Per-iteration curves of every seed of a config: `(best, mean)`.
+fn curves(cells: &[Cell], label: &str) -> (Curve, Curve) {
+    let len = cells.iter().map(|c| c.best.len()).max().unwrap_or(0);
+    let x: Vec<f64> = (1..=len).map(|i| i as f64).collect();
+    let best: Vec<Vec<f64>> = cells.iter().map(|c| Cell::curve(&c.best)).collect();
+    let mean: Vec<Vec<f64>> = cells.iter().map(|c| Cell::curve(&c.mean)).collect();
+    (
+        Curve::over_seeds(label, &x, &best),
+        Curve::over_seeds(label, &x, &mean),
+    )
+}
+
+const METHODS: [Method; 3] = [Method::Joint, Method::Independent, Method::Svpg];
+
+/// Table 1's published best test returns and iterations to 95%.
+fn table1_paper(est: Estimator, task: &str, method: Method) -> (f64, f64) {
+    match (est, task, method) {
+        (Estimator::A2c, "swingup", Method::Joint) => (308.71, 189.0),
+        (Estimator::A2c, "swingup", Method::Independent) => (419.62, 474.0),
+        (Estimator::A2c, "swingup", Method::Svpg) => (436.84, 171.0),
+        (Estimator::A2c, _, Method::Joint) => (-938.73, 46.0),
+        (Estimator::A2c, _, Method::Independent) => (-256.64, 638.0),
+        (Estimator::A2c, _, Method::Svpg) => (-244.85, 199.0),
+        (Estimator::Reinforce, "swingup", Method::Joint) => (232.96, 253.0),
+        (Estimator::Reinforce, "swingup", Method::Independent) => (391.46, 594.0),
+        (Estimator::Reinforce, "swingup", Method::Svpg) => (426.69, 238.0),
+        (Estimator::Reinforce, _, Method::Joint) => (-892.31, 446.0),
+        (Estimator::Reinforce, _, Method::Independent) => (-797.45, 443.0),
+        (Estimator::Reinforce, _, Method::Svpg) => (-319.66, 327.0),
+    }
+}
+
+fn table1(ctx: &RunCtx) -> Result<Outcome> {
+    let scale = ctx.profile.pick(QUICK, PAPER);
+    let mut grid = Vec::new();
+    for est in [Estimator::A2c, Estimator::Reinforce] {
+        for task in [SWINGUP, DPEND] {
+            for method in METHODS {
+                grid.push((est, task, method));
+            }
+        }
+    }
+    let configs: Vec<String> = grid
+        .iter()
+        .map(|(e, t, m)| format!("{}_{}_{}", e.key(), t.key, m.name()))
+        .collect();
+    ctx.progress.set_length((configs.len() * ctx.seeds) as u64);
+    let cells = ctx.over_grid(&configs, |config, seed, _rng| {
+        let i = configs.iter().position(|c| c == config).unwrap_or(0);
+        let (est, task, method) = grid[i];
+        let cell = run_cell(ctx, config, seed, task, est, method, 10.0, scale)?;
+        ctx.progress.inc(1);
+        Ok(cell)
+    })?;
+
+    let mut out = Outcome::default();
+    let mut table = Table::new(&[
+        "config",
+        "seed",
+        "best_test",
+        "mean_test",
+        "iterations_to_95",
+    ]);
+    let mut best_by_config = Vec::new();
+    let mut panels_best = Vec::new();
+    let mut panels_mean = Vec::new();
+    for (k, ((est, task, method), config)) in grid.iter().zip(&configs).enumerate() {
+        let runs = &cells[k];
+        let best: Vec<f64> = runs.iter().map(Cell::best_test).collect();
+        let iters: Vec<f64> = runs.iter().map(Cell::iterations_to_95).collect();
+        for (seed, (c, (b, it))) in runs.iter().zip(best.iter().zip(&iters)).enumerate() {
+            let mean_test = c.test.iter().sum::<f64>() / c.test.len().max(1) as f64;
+            table.push(vec![k as f64, seed as f64, *b, mean_test, *it]);
+        }
+        let (paper_best, paper_iters) = table1_paper(*est, task.key, *method);
+        out.metrics.push(
+            Metric::over_seeds(
+                &format!("{config}_best"),
+                &best,
+                &format!(
+                    "{} {} on {}: the best agent's mean deterministic test return after training, mean over seeds",
+                    method.name(),
+                    est.key(),
+                    task.env
+                ),
+            )
+            .paper(paper_best),
+        );
+        out.metrics.push(
+            Metric::new(
+                &format!("{config}_iters95"),
+                finite_mean(&iters),
+                "iterations until the best agent's training return is within 5% of its maximum, mean over seeds (the paper counts to its 1000-iteration maximum)",
+            )
+            .paper(paper_iters),
+        );
+        best_by_config.push(best);
+        let title = format!("{} {}", est.key(), task.key);
+        let (b, m) = curves(runs, method.name());
+        match panels_best
+            .iter_mut()
+            .find(|(t, _): &&mut (String, Vec<Curve>)| *t == title)
+        {
+            Some((_, v)) => v.push(b),
+            None => panels_best.push((title.clone(), vec![b])),
+        }
+        match panels_mean
+            .iter_mut()
+            .find(|(t, _): &&mut (String, Vec<Curve>)| *t == title)
+        {
+            Some((_, v)) => v.push(m),
+            None => panels_mean.push((title, vec![m])),
+        }
+    }
+    // Issue 5: SVPG's best agent beats Independent's on swing-up, both estimators.
+    for est in [Estimator::A2c, Estimator::Reinforce] {
+        let find = |m: Method| {
+            grid.iter()
+                .position(|(e, t, mm)| *e == est && t.key == "swingup" && *mm == m)
+                .map(|i| finite_mean(&best_by_config[i]))
+                .unwrap_or(f64::NAN)
+        };
+        out.metrics.push(
+            Metric::new(
+                &format!("{}_swingup_svpg_minus_independent", est.key()),
+                find(Method::Svpg) - find(Method::Independent),
+                "SVPG's best test return minus Independent's on swing-up (means over seeds)",
+            )
+            .at_least(0.0, "issue 5"),
+        );
+    }
+    curve_panels(
+        &ctx.path("curves_best.png"),
+        &panels_best,
+        "iteration",
+        "best agent's return",
+    )?;
+    curve_panels(
+        &ctx.path("curves_mean.png"),
+        &panels_mean,
+        "iteration",
+        "mean agent's return",
+    )?;
+    out.files.push("curves_best.png".into());
+    out.files.push("curves_mean.png".into());
+    out.table = table;
+    scale.config(&mut out);
+    out.config("alpha", 10.0);
+    out.config(
+        "configs",
+        serde_json::Value::from(configs.iter().map(|c| c.as_str()).collect::<Vec<_>>()),
+    );
+    out.notes.push(format!(
+        "metrics.csv's `config` column indexes summary.json's `config.configs`. Curves: the mean over seeds \
+         with a min-max band. The {} profile runs {} agents x {} samples per agent x {} iterations \
+         (paper: 16 x 10,000 x 1000), so its returns are far below Table 1's; its Adam step is {}.",
+        ctx.profile.name(),
+        scale.agents,
+        scale.envs_per_agent * 500,
+        scale.iterations,
+        scale.policy_lr
+    ));
+    out.notes.push(
+        "`_iters95` counts iterations of this run; Table 1's second figure (its 'episodes') is read \
+         here as iterations of the paper's 1000."
+            .into(),
+    );
+    Ok(out)
+}
+
+fn alpha_sweep(ctx: &RunCtx) -> Result<Outcome> {
+    let scale = ctx.profile.pick(QUICK, PAPER);
+    // (config, method, alpha); Independent ignores alpha.
+    let grid: [(&str, Method, f64); 4] = [
+        ("alpha1", Method::Svpg, 1.0),
+        ("alpha10", Method::Svpg, 10.0),
+        ("alpha100", Method::Svpg, 100.0),
+        ("independent", Method::Independent, 10.0),
+    ];
+    let configs: Vec<String> = grid.iter().map(|g| g.0.to_string()).collect();
+    ctx.progress.set_length((configs.len() * ctx.seeds) as u64);
+    let cells = ctx.over_grid(&configs, |config, seed, _rng| {
+        let (_, method, alpha) = grid
+            .iter()
+            .copied()
+            .find(|g| g.0 == config)
+            .unwrap_or(grid[0]);
+        let cell = run_cell(
+            ctx,
+            config,
+            seed,
+            SWINGUP,
+            Estimator::A2c,
+            method,
+            alpha,
+            scale,
+        )?;
+        ctx.progress.inc(1);
+        Ok(cell)
+    })?;
+    let mut out = Outcome::default();
+    let mut table = Table::new(&["config", "seed", "best_test"]);
+    let mut best_curves = Vec::new();
+    for (k, (name, _, _)) in grid.iter().enumerate() {
+        let best: Vec<f64> = cells[k].iter().map(Cell::best_test).collect();
+        for (seed, b) in best.iter().enumerate() {
+            table.push(vec![k as f64, seed as f64, *b]);
+        }
+        out.metrics.push(Metric::over_seeds(
+            &format!("{name}_best"),
+            &best,
+            "SVPG-A2C on swing-up: the best agent's test return, mean over seeds",
+        ));
+        best_curves.push(curves(&cells[k], name).0);
+    }
+    curve_panels(
+        &ctx.path("alpha_curves.png"),
+        &[("A2C swing-up, best agent".into(), best_curves)],
+        "iteration",
+        "best agent's return",
+    )?;
+    out.files.push("alpha_curves.png".into());
+    out.table = table;
+    scale.config(&mut out);
+    out.notes.push(
+        "The paper's Fig. 4 is a plot without a table; compare the ordering (alpha = 10 best, \
+         alpha = 100 over-repelling). metrics.csv's `config` column: 0 alpha1, 1 alpha10, 2 alpha100, 3 independent."
+            .into(),
+    );
+    Ok(out)
+}
+
+fn easy(ctx: &RunCtx) -> Result<Outcome> {
+    let scale = ctx.profile.pick(
+        Scale {
+            agents: 4,
+            envs_per_agent: 3,
+            iterations: 20,
+            ..QUICK
+        },
+        Scale {
+            iterations: 100,
+            ..PAPER
+        },
+    );
+    // Solved: rllab balancing's 95% of its 10-per-step maximum over 500 steps;
+    // Gymnasium's 90 for MountainCarContinuous.
+    let tasks = [(BALANCE, 0.95 * 10.0 * 500.0), (MOUNTAIN_CAR, 90.0)];
+    let methods = [Method::Independent, Method::Svpg];
+    let mut grid = Vec::new();
+    for (task, target) in tasks {
+        for method in methods {
+            grid.push((task, target, method));
+        }
+    }
+    let configs: Vec<String> = grid
+        .iter()
+        .map(|(t, _, m)| format!("{}_{}", t.key, m.name()))
+        .collect();
+    ctx.progress.set_length((configs.len() * ctx.seeds) as u64);
+    let cells = ctx.over_grid(&configs, |config, seed, _rng| {
+        let i = configs.iter().position(|c| c == config).unwrap_or(0);
+        let (task, _, method) = grid[i];
+        let cell = run_cell(ctx, config, seed, task, Estimator::A2c, method, 10.0, scale)?;
+        ctx.progress.inc(1);
+        Ok(cell)
+    })?;
+    let mut out = Outcome::default();
+    let mut table = Table::new(&["config", "seed", "iterations_to_solve", "best_test"]);
+    for (k, ((task, target, method), config)) in grid.iter().zip(&configs).enumerate() {
+        let solved: Vec<Option<usize>> =
+            cells[k].iter().map(|c| c.iterations_to(*target)).collect();
+        for (seed, (s, c)) in solved.iter().zip(&cells[k]).enumerate() {
+            let it = s.map_or(f64::NAN, |v| v as f64);
+            table.push(vec![k as f64, seed as f64, it, c.best_test()]);
+        }
+        let frac =
+            solved.iter().filter(|s| s.is_some()).count() as f64 / solved.len().max(1) as f64;
+        let iters: Vec<f64> = solved.iter().filter_map(|s| s.map(|v| v as f64)).collect();
+        out.metrics.push(Metric::new(
+            &format!("{config}_solved"),
+            frac,
+            &format!(
+                "{} A2C on {}: share of seeds whose best agent reached {target} within the run",
+                method.name(),
+                task.env
+            ),
+        ));
+        out.metrics.push(
+            Metric::new(
+                &format!("{config}_iterations"),
+                finite_mean(&iters),
+                "iterations until the best agent's training return reached the target, mean over the seeds that did (NaN: none did)",
+            )
+            .paper(20.0),
+        );
+    }
+    out.table = table;
+    scale.config(&mut out);
+    out.notes.push(
+        "Targets: 4750 on rllab balancing (95% of 10 per step over 500 steps), 90 on MountainCarContinuous-v0 \
+         (Gymnasium's threshold; the paper used rllab's mountain car). metrics.csv's `config` column indexes \
+         balance_independent, balance_svpg, mountaincar_independent, mountaincar_svpg."
+            .into(),
+    );
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cell(best: &[f64]) -> Cell {
+        Cell {
+            best: best.iter().map(|v| v.is_finite().then_some(*v)).collect(),
+            mean: vec![None; best.len()],
+            test: vec![1.0, 3.0, 2.0],
+        }
+    }
+
+    #[test]
+    fn iterations_to_within_five_percent_of_the_maximum() {
+        // Max 100: the first value >= 95 is at iteration 3 (1-based).
+        assert_eq!(
+            cell(&[f64::NAN, 10.0, 96.0, 100.0, 50.0]).iterations_to_95(),
+            3.0
+        );
+        // Negative returns: max -200, within 5% means >= -210.
+        assert_eq!(cell(&[-900.0, -209.0, -200.0]).iterations_to_95(), 2.0);
+        assert!(cell(&[f64::NAN, f64::NAN]).iterations_to_95().is_nan());
+        assert_eq!(cell(&[1.0, 5.0, 9.0]).iterations_to(5.0), Some(2));
+        assert_eq!(cell(&[1.0, 5.0, 9.0]).iterations_to(10.0), None);
+        assert_eq!(cell(&[0.0]).best_test(), 3.0);
+    }
+
+    #[test]
+    fn table1_paper_figures_are_the_published_ones() {
+        assert_eq!(
+            table1_paper(Estimator::A2c, "swingup", Method::Svpg),
+            (436.84, 171.0)
+        );
+        assert_eq!(
+            table1_paper(Estimator::Reinforce, "dpend", Method::Independent),
+            (-797.45, 443.0)
+        );
+        assert_eq!(
+            table1_paper(Estimator::A2c, "dpend", Method::Joint),
+            (-938.73, 46.0)
+        );
+    }
+}
