@@ -106,14 +106,6 @@ impl Bandwidth {
     /// The bandwidth for `n` particles among themselves, given their `n x n`
     /// matrix of squared distances (row-major; only the strict upper triangle is read).
     pub fn from_self_distances<T: Real>(&self, n: usize, sq: &[T]) -> Result<f64> {
-        self.validate()?;
-        let m = match *self {
-            Bandwidth::Fixed(h) => return Ok(h),
-            Bandwidth::Median(m) => m,
-        };
-        if n < 2 {
-            return Err(KernelError::TooFewParticles { n, needed: 2 });
-        }
         if sq.len() != n * n {
             return Err(KernelError::Shape {
                 what: "squared distances",
@@ -122,6 +114,25 @@ impl Bandwidth {
             });
         }
         let upper = || (0..n).flat_map(move |i| sq[i * n + i + 1..(i + 1) * n].iter().copied());
+        self.with_upper_ranks(n, |ranks| select_ranks(upper, ranks))
+    }
+
+    /// The bandwidth for `n` particles among themselves, given `select(ranks)`: the
+    /// values at those 0-based ranks among the `n (n - 1) / 2` upper-triangle
+    /// squared distances (called only for a median).
+    pub(crate) fn with_upper_ranks(
+        &self,
+        n: usize,
+        select: impl FnOnce(&[usize]) -> Vec<f64>,
+    ) -> Result<f64> {
+        self.validate()?;
+        let m = match *self {
+            Bandwidth::Fixed(h) => return Ok(h),
+            Bandwidth::Median(m) => m,
+        };
+        if n < 2 {
+            return Err(KernelError::TooFewParticles { n, needed: 2 });
+        }
         // Sorted, the full matrix is n zeros then every off-diagonal value twice;
         // the off-diagonal entries alone are every value twice. Map each wanted rank
         // of that multiset to a rank among the upper-triangle values.
@@ -135,7 +146,7 @@ impl Bandwidth {
             .filter(|&&r| r >= zeros)
             .map(|&r| (r - zeros) / 2)
             .collect();
-        let mut found = select_ranks(upper, &upper_ranks).into_iter();
+        let mut found = select(&upper_ranks).into_iter();
         let values: Vec<f64> = ranks
             .iter()
             .map(|&r| {
@@ -209,49 +220,53 @@ fn middle_ranks(count: usize) -> Vec<usize> {
     }
 }
 
+/// Buckets of the median's histogram.
+const BUCKETS: usize = 1 << 13;
+
+/// The histogram bucket of a non-negative value: the 13 bits below the sign of
+/// its f32 pattern (8 exponent and 5 mantissa bits, so a bucket spans at most
+/// 1/32 of an octave), monotone in the value.
+#[inline(always)]
+fn bucket<T: Real>(v: T) -> usize {
+    (v.f32_bits() >> 18) as usize
+}
+
 /// The values at the given 0-based ranks among non-negative finite values, by
-/// selection: one histogram pass over the leading bits of the values' f64 bit
-/// patterns (monotone for non-negative floats) finds the bucket of each rank;
-/// each such bucket's values are gathered in one more pass and partially ordered
+/// selection: one histogram pass ([`bucket`]) finds the bucket of each rank; each
+/// such bucket's values are gathered in one more pass and partially ordered
 /// (`select_nth_unstable`). No sort of all `n^2` values.
-fn select_ranks<T: Real, I: Iterator<Item = T>>(
+pub(crate) fn select_ranks<T: Real, I: Iterator<Item = T>>(
     values: impl Fn() -> I,
     ranks: &[usize],
 ) -> Vec<f64> {
-    const BITS: u32 = 16;
-    thread_local! {
-        // Reused between calls: a fresh 256 KiB buffer would be mmapped and
-        // page-faulted on every call.
-        static HIST: std::cell::RefCell<Vec<u32>> = const { std::cell::RefCell::new(Vec::new()) };
-    }
-    let bucket = |v: T| (v.to_f64().to_bits() >> (64 - BITS)) as usize;
-    // (bucket, count of values in lower buckets) of each rank.
-    let located: Vec<(usize, usize)> = HIST.with_borrow_mut(|hist| {
-        hist.clear();
-        hist.resize(1 << BITS, 0);
-        values().for_each(|v| hist[bucket(v)] += 1);
-        ranks
-            .iter()
-            .map(|&k| {
-                let (mut below, mut b) = (0usize, 0usize);
-                while below + hist[b] as usize <= k {
-                    below += hist[b] as usize;
-                    b += 1;
-                }
-                (b, below)
-            })
+    let mut hist = vec![0u32; BUCKETS];
+    values().for_each(|v| hist[bucket(v)] += 1);
+    select_in_histogram(&hist, ranks, |b| {
+        values()
+            .filter(|&v| bucket(v) == b)
+            .map(|v| v.to_f64())
             .collect()
-    });
+    })
+}
+
+/// The values at 0-based `ranks` given the [`bucket`] histogram of all values and
+/// `gather(b)`, the values of bucket `b` (in any order).
+fn select_in_histogram(
+    hist: &[u32],
+    ranks: &[usize],
+    mut gather: impl FnMut(usize) -> Vec<f64>,
+) -> Vec<f64> {
     let (mut gathered_bucket, mut vals) = (usize::MAX, Vec::new());
     ranks
         .iter()
-        .zip(located)
-        .map(|(&k, (b, below))| {
+        .map(|&k| {
+            let (mut below, mut b) = (0usize, 0usize);
+            while below + hist[b] as usize <= k {
+                below += hist[b] as usize;
+                b += 1;
+            }
             if gathered_bucket != b {
-                vals = values()
-                    .filter(|&v| bucket(v) == b)
-                    .map(|v| v.to_f64())
-                    .collect();
+                vals = gather(b);
                 gathered_bucket = b;
             }
             *vals.select_nth_unstable_by(k - below, f64::total_cmp).1

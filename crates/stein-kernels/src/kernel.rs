@@ -20,6 +20,8 @@ use crate::real::{check_dtype, to_tensor, Points, Real};
 use candle_core::{DType, Device, Tensor};
 use rayon::prelude::*;
 
+mod tiled;
+
 /// A kernel's matrices on one set of particles (or a cross pair of sets).
 #[derive(Debug, Clone)]
 pub struct KernelMatrices {
@@ -33,6 +35,19 @@ pub struct KernelMatrices {
     /// Mean kernel value per batch element: over the off-diagonal entries for the
     /// self form (near 1: particles collapsed; near 0: far apart), over all entries
     /// for the cross form.
+    pub mean_value: Vec<f64>,
+}
+
+/// What an SVGD direction needs from a kernel on one set of particles.
+#[derive(Debug, Clone)]
+pub struct SvgdSums {
+    /// `[.., n, d]`: `sum_j k(x_j, x_i) s_j` for the given scores `s` (`K S`).
+    pub driving: Option<Tensor>,
+    /// `[.., n, d]`: `sum_j grad_{x_j} k(x_j, x_i)`, as [`KernelMatrices::repulsion`].
+    pub repulsion: Tensor,
+    /// The bandwidth `h` used, one per batch element.
+    pub bandwidth: Vec<f64>,
+    /// Mean off-diagonal kernel value per batch element.
     pub mean_value: Vec<f64>,
 }
 
@@ -53,6 +68,26 @@ pub trait Kernel: Send + Sync {
     /// The Gram matrix alone.
     fn gram(&self, x: &Tensor) -> Result<Tensor> {
         Ok(self.evaluate(x)?.gram)
+    }
+
+    /// The repulsive term and, given `scores` of the particles' shape, the
+    /// driving sums `K S`: what SVGD needs, which a kernel may compute without the
+    /// Gram matrix. By default [`Kernel::evaluate`] and one matrix product.
+    fn svgd_sums(&self, x: &Tensor, scores: Option<&Tensor>) -> Result<SvgdSums> {
+        let km = self.evaluate(x)?;
+        let driving = match scores {
+            Some(s) => {
+                same_layout(x, s, "scores", true)?;
+                Some(km.gram.matmul(s)?)
+            }
+            None => None,
+        };
+        Ok(SvgdSums {
+            driving,
+            repulsion: km.repulsion,
+            bandwidth: km.bandwidth,
+            mean_value: km.mean_value,
+        })
     }
 }
 
@@ -287,23 +322,12 @@ struct Block<T> {
 }
 
 /// Evaluates a radial kernel between `y` (`n` rows, the rows of the output) and
-/// `x` (`m` rows). `self_form` says `x` and `y` are the same set, which selects
-/// the self-distance median.
-fn radial_block<T: Real, P: RadialProfile>(
-    p: &P,
-    x: &[T],
-    y: &[T],
-    d: usize,
-    self_form: bool,
-) -> Result<Block<T>> {
+/// another set `x` (`m` rows), the cross form.
+fn cross_block<T: Real, P: RadialProfile>(p: &P, x: &[T], y: &[T], d: usize) -> Result<Block<T>> {
     let (m, n) = (x.len() / d, y.len() / d);
     let parallel = n * m * d >= PARALLEL_WORK;
-    let mut sq = squared_distances(x, y, d, self_form, parallel)?;
-    let h = match p.bandwidth() {
-        Bandwidth::Fixed(h) => p.bandwidth().validate().map(|_| *h)?,
-        bw if self_form => bw.from_self_distances(n, &sq)?,
-        bw => bw.from_cross_distances(m, &sq)?,
-    };
+    let mut sq = squared_distances(x, y, d, false, parallel)?;
+    let h = p.bandwidth().from_cross_distances(m, &sq)?;
     let inv_h = T::from_f64(1.0 / h);
     let mut slope = if P::SLOPE_IS_VALUE {
         Vec::new()
@@ -330,28 +354,21 @@ fn radial_block<T: Real, P: RadialProfile>(
         rows.into_iter().map(fill).collect()
     };
     let total: f64 = sums.iter().map(|(g, _)| g.to_f64()).sum();
-    let mean_value = if self_form && n > 1 {
-        let diag: f64 = (0..n).map(|i| sq[i * n + i].to_f64()).sum();
-        (total - diag) / (n * (n - 1)) as f64
-    } else {
-        total / (n * m) as f64
-    };
     let slope_rowsum = sums.into_iter().map(|(_, w)| w).collect();
     Ok(Block {
         gram: sq,
         slope,
         slope_rowsum,
-        mean_value,
+        mean_value: total / (n * m) as f64,
         h,
     })
 }
 
-/// Evaluates a radial kernel over every batch element and assembles the tensors.
-fn radial_matrices<T: Real, P: RadialProfile>(
+/// Evaluates the cross form over every batch element and assembles the tensors.
+fn cross_matrices<T: Real, P: RadialProfile>(
     p: &P,
     fixed: &Points<T>,
     updated: &Points<T>,
-    self_form: bool,
     device: &Device,
 ) -> Result<KernelMatrices> {
     let (b, n, m, d) = (updated.b, updated.n, fixed.n, updated.d);
@@ -361,7 +378,7 @@ fn radial_matrices<T: Real, P: RadialProfile>(
     let mut bandwidth = Vec::with_capacity(b);
     let mut mean_value = Vec::with_capacity(b);
     for k in 0..b {
-        let blk = radial_block(p, fixed.block(k), updated.block(k), d, self_form)?;
+        let blk = cross_block(p, fixed.block(k), updated.block(k), d)?;
         if b == 1 {
             gram = blk.gram;
             slope = blk.slope;
@@ -398,6 +415,49 @@ fn radial_matrices<T: Real, P: RadialProfile>(
     })
 }
 
+/// The self form over every batch element (`kernel::tiled`): the Gram matrix's
+/// values when `want_gram` (else empty), the repulsive term, and `K S` when
+/// `scores` are given.
+fn self_matrices<T: Real, P: RadialProfile>(
+    p: &P,
+    x: &Points<T>,
+    scores: Option<&Points<T>>,
+    want_gram: bool,
+    device: &Device,
+) -> Result<(Vec<T>, SvgdSums)> {
+    let (b, n, d) = (x.b, x.n, x.d);
+    let mut gram = Vec::with_capacity(if want_gram { b * n * n } else { 0 });
+    let mut ks = Vec::with_capacity(if scores.is_some() { b * n * d } else { 0 });
+    let mut repulsion = Vec::with_capacity(b * n * d);
+    let mut bandwidth = Vec::with_capacity(b);
+    let mut mean_value = Vec::with_capacity(b);
+    for k in 0..b {
+        let s = scores.map(|s| s.block(k));
+        let sums = tiled::self_sums(p, x.block(k), d, s, want_gram)?;
+        match sums.gram {
+            Some(g) if b == 1 => gram = g,
+            Some(g) => gram.extend_from_slice(&g),
+            None => {}
+        }
+        ks.extend_from_slice(&sums.ks);
+        repulsion.extend_from_slice(&sums.repulsion);
+        bandwidth.push(sums.h);
+        mean_value.push(sums.mean_value);
+    }
+    let batched = x.batched;
+    let driving = match scores {
+        Some(_) => Some(to_tensor(ks, b, n, d, batched, device)?),
+        None => None,
+    };
+    let sums = SvgdSums {
+        driving,
+        repulsion: to_tensor(repulsion, b, n, d, batched, device)?,
+        bandwidth,
+        mean_value,
+    };
+    Ok((gram, sums))
+}
+
 fn same_layout(a: &Tensor, b: &Tensor, what: &'static str, same_n: bool) -> Result<()> {
     if a.dtype() != b.dtype() {
         return Err(KernelError::DTypeMismatch {
@@ -429,16 +489,44 @@ impl<P: RadialProfile> Kernel for P {
 
     fn evaluate(&self, x: &Tensor) -> Result<KernelMatrices> {
         check_dtype(x.dtype(), "particles")?;
+        fn with<T: Real, P: RadialProfile>(p: &P, x: &Tensor) -> Result<KernelMatrices> {
+            let pts = Points::<T>::from_tensor(x, "particles")?;
+            let (gram, sums) = self_matrices(p, &pts, None, true, x.device())?;
+            Ok(KernelMatrices {
+                gram: to_tensor(gram, pts.b, pts.n, pts.n, pts.batched, x.device())?,
+                repulsion: sums.repulsion,
+                bandwidth: sums.bandwidth,
+                mean_value: sums.mean_value,
+            })
+        }
         match x.dtype() {
+            DType::F32 => with::<f32, P>(self, x),
+            _ => with::<f64, P>(self, x),
+        }
+    }
+
+    fn svgd_sums(&self, x: &Tensor, scores: Option<&Tensor>) -> Result<SvgdSums> {
+        check_dtype(x.dtype(), "particles")?;
+        if let Some(s) = scores {
+            same_layout(x, s, "scores", true)?;
+        }
+        let sums = match x.dtype() {
             DType::F32 => {
                 let p = Points::<f32>::from_tensor(x, "particles")?;
-                radial_matrices(self, &p, &p, true, x.device())
+                let s = scores
+                    .map(|s| Points::<f32>::from_tensor(s, "scores"))
+                    .transpose()?;
+                self_matrices(self, &p, s.as_ref(), false, x.device())?.1
             }
             _ => {
                 let p = Points::<f64>::from_tensor(x, "particles")?;
-                radial_matrices(self, &p, &p, true, x.device())
+                let s = scores
+                    .map(|s| Points::<f64>::from_tensor(s, "scores"))
+                    .transpose()?;
+                self_matrices(self, &p, s.as_ref(), false, x.device())?.1
             }
-        }
+        };
+        Ok(sums)
     }
 
     fn cross(&self, fixed: &Tensor, updated: &Tensor) -> Result<KernelMatrices> {
@@ -448,12 +536,12 @@ impl<P: RadialProfile> Kernel for P {
             DType::F32 => {
                 let x = Points::<f32>::from_tensor(fixed, "fixed particles")?;
                 let y = Points::<f32>::from_tensor(updated, "updated particles")?;
-                radial_matrices(self, &x, &y, false, fixed.device())
+                cross_matrices(self, &x, &y, fixed.device())
             }
             _ => {
                 let x = Points::<f64>::from_tensor(fixed, "fixed particles")?;
                 let y = Points::<f64>::from_tensor(updated, "updated particles")?;
-                radial_matrices(self, &x, &y, false, fixed.device())
+                cross_matrices(self, &x, &y, fixed.device())
             }
         }
     }

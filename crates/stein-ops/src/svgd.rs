@@ -10,7 +10,7 @@ use crate::optim::{Ascent, Optimizer};
 use crate::schedule::Schedule;
 use crate::score::Score;
 use candle_core::Tensor;
-use stein_kernels::{Kernel, KernelMatrices};
+use stein_kernels::{Kernel, SvgdSums};
 
 /// Which of SVGD's two terms to keep (dropping one is the classic exercise:
 /// without repulsion particles collapse onto modes, without driving they spread).
@@ -52,26 +52,20 @@ fn check_scores(x: &Tensor, scores: &Tensor, what: &'static str) -> Result<()> {
     check_finite(scores, what)
 }
 
-/// `(1/m) [ w K S + R ]` from a kernel evaluation with `m` source particles.
-fn combine(
-    km: KernelMatrices,
-    source_scores: &Tensor,
-    m: usize,
-    driving_weight: f64,
-    terms: Terms,
-) -> Result<Direction> {
-    let mean_kernel = km.mean_value.first().copied().unwrap_or(0.0);
-    let mut phi = km.repulsion.zeros_like()?;
-    if terms.driving {
-        phi = (phi + km.gram.matmul(source_scores)?.affine(driving_weight, 0.0)?)?;
+/// `(1/m) [ w K S + R ]` from a kernel's sums with `m` source particles.
+fn combine(sums: SvgdSums, m: usize, driving_weight: f64, terms: Terms) -> Result<Direction> {
+    let mean_kernel = sums.mean_value.first().copied().unwrap_or(0.0);
+    let mut phi = sums.repulsion.zeros_like()?;
+    if let (true, Some(ks)) = (terms.driving, &sums.driving) {
+        phi = (phi + ks.affine(driving_weight, 0.0)?)?;
     }
     if terms.repulsive {
-        phi = (phi + &km.repulsion)?;
+        phi = (phi + &sums.repulsion)?;
     }
     let phi = phi.affine(1.0 / m as f64, 0.0)?;
     Ok(Direction {
         phi,
-        bandwidth: km.bandwidth,
+        bandwidth: sums.bandwidth,
         mean_kernel,
     })
 }
@@ -86,7 +80,8 @@ pub fn svgd_direction(
 ) -> Result<Direction> {
     check_scores(x, scores, "scores")?;
     let n = x.dims()[x.rank() - 2];
-    combine(kernel.evaluate(x)?, scores, n, driving_weight, terms)
+    let sums = kernel.svgd_sums(x, terms.driving.then_some(scores))?;
+    combine(sums, n, driving_weight, terms)
 }
 
 /// The SVGD direction at `updated` particles driven by `fixed` ones and their
@@ -102,13 +97,18 @@ pub fn svgd_direction_cross(
 ) -> Result<Direction> {
     check_scores(fixed, fixed_scores, "fixed scores")?;
     let m = fixed.dims()[fixed.rank() - 2];
-    combine(
-        kernel.cross(fixed, updated)?,
-        fixed_scores,
-        m,
-        driving_weight,
-        terms,
-    )
+    let km = kernel.cross(fixed, updated)?;
+    let driving = match terms.driving {
+        true => Some(km.gram.matmul(fixed_scores)?),
+        false => None,
+    };
+    let sums = SvgdSums {
+        driving,
+        repulsion: km.repulsion,
+        bandwidth: km.bandwidth,
+        mean_value: km.mean_value,
+    };
+    combine(sums, m, driving_weight, terms)
 }
 
 /// Hyperparameters of [`SvgdSampler`].
