@@ -27,7 +27,9 @@
 //!
 //! a policy gradient of particle `i` on its own rollout with the auxiliary
 //! reward `r_i = sum_j (k_ij / 2T) r_ij`. Its advantages come from GAE with the
-//! particle's own auxiliary critic ([`ValueHead`]). (The paper writes the
+//! particle's own auxiliary critic ([`ValueHead`]), standardised per particle
+//! (as the self-imitation advantages are) so that the explore term has the
+//! scale of the estimator's exploit term. (The paper writes the
 //! auxiliary reward as `log(1 + rho~_i / rho~_j)` for the derivative taken
 //! through the other particle's visitation; both push `rho_i` away from
 //! `rho_j`.)
@@ -54,7 +56,7 @@ use stein_nn::{
     Activation, Adam, Categorical, Checkpoint, DiagGaussian, Ensemble, Init, MlpSpec,
     RunningMeanStd,
 };
-use stein_pg::{ActionKind, Agent, AgentSpec, Rollout};
+use stein_pg::{normalize_rows, ActionKind, Agent, AgentSpec, Rollout};
 use stein_svpg::{Repulsion, RepulsionInput, RepulsionTerms};
 
 use crate::algorithm::box_bounds;
@@ -360,7 +362,10 @@ impl JsRepulsion {
         let obs = obs_tensor(r, &dev)?;
         let ret = Tensor::from_vec(r.particle_major(&ret, 1)?, (n, m), &dev)?;
         self.aux_critic.fit(&obs, &ret, &mut self.rng)?;
-        let advantages = Tensor::from_vec(r.particle_major(&adv, 1)?, (n, m), &dev)?;
+        // Standardised per particle, as the self-imitation advantages are, so
+        // the explore term is on the scale of the estimator's exploit term.
+        let advantages =
+            normalize_rows(&Tensor::from_vec(r.particle_major(&adv, 1)?, (n, m), &dev)?)?;
         let actions = self
             .template
             .actions_tensor(&r.particle_major(&r.actions, r.act_dim)?, m)?;

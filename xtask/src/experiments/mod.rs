@@ -9,6 +9,7 @@
 pub mod bayes;
 pub mod pg;
 pub mod selftest;
+pub mod sidp;
 pub mod svgd;
 pub mod svpg;
 
@@ -35,6 +36,7 @@ pub fn registry() -> Vec<Experiment> {
     all.extend(svgd::experiments());
     all.extend(bayes::experiments());
     all.extend(pg::experiments());
+    all.extend(sidp::experiments());
     all.extend(svpg::experiments());
     if selftest::enabled() {
         all.extend(selftest::experiments());

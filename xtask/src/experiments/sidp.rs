@@ -1,0 +1,720 @@
+//! Self-imitating diverse policies (stein-sidp; Gangwani, Liu & Peng 2019,
+//! REFERENCES section 6).
+//!
+//! * `sidp-episodic`: PPO, PPO + self-imitation (`nu = 0.8`) and A2C + SIL on
+//!   episodic-reward tasks (reward 0 on every step, the episode's sum at its
+//!   end): the rapier hopper and swimmer (`Hopper2dEpisodic-v0`,
+//!   `Swimmer2dEpisodic-v0`) and Pendulum-v1 under stein-envs' `EpisodicReward`
+//!   wrapper (no episodic MountainCarContinuous is registered, and its sparse
+//!   goal is never reached by any of the three at this scale). Metric
+//!   `{task}_{method}_return`, `task` in `hopper`, `swimmer`, `pendulum`,
+//!   `method` in `ppo`, `ppo_si`, `a2c_sil`: the final policy's true dense
+//!   return (the deterministic policy on the dense env, 5 episodes), mean over
+//!   seeds. Learning curves `curves_{task}.png`.
+//! * `sidp-maze`: Independent, SVPG-RBF and SVPG-JS particles (one
+//!   `stein_svpg::Svpg`, three kernels) on the two-route maze
+//!   (`TwoRouteMazeDense-v0`: the sparse goal plus potential shaping that
+//!   favours neither route). Metric `{method}_routes`, `method` in
+//!   `independent`, `svpg_rbf`, `svpg_js`: the number of distinct routes
+//!   (upper, lower; a path that enters neither corridor counts as none) taken
+//!   by the particles' final deterministic policies, mean over seeds (at least
+//!   5). Plot `maze_paths.png`: every particle's path, one panel per method and
+//!   seed.
+
+use super::{Experiment, Metric, Outcome, Table};
+use crate::error::{Result, XtaskError};
+use crate::report::png;
+use crate::sweep::RunCtx;
+use candle_core::{Device, Tensor};
+use plotters::prelude::*;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+use stein_envs::tasks::maze::{route_of, ARENA, GOAL, GOAL_RADIUS, WALLS};
+use stein_envs::wrappers::EpisodicReward;
+use stein_envs::{registry, Action, Env, Route, VecEnv};
+use stein_nn::{Activation, AdamParams};
+use stein_pg::{evaluate, Agent, EpisodeEnd, PpoParams};
+use stein_sidp::{
+    JsParams, JsRepulsion, OmegaSchedule, SelfImitation, SelfImitationParams, Sil, SilParams,
+};
+use stein_svpg::{Method, Sampling, Svpg, SvpgParams};
+
+/// The experiments of this family.
+pub fn experiments() -> Vec<Experiment> {
+    vec![
+        Experiment {
+            name: "sidp-episodic",
+            description: "PPO, PPO + self-imitation (nu 0.8), A2C + SIL on the episodic hopper, swimmer and pendulum",
+            paper: "Gangwani et al. 2019, Fig. 2 / Table 1: self-imitation is far better than PPO with episodic rewards",
+            run: episodic,
+        },
+        Experiment {
+            name: "sidp-maze",
+            description: "Independent, SVPG-RBF and SVPG-JS particles on the two-route maze: distinct routes of the final policies",
+            paper: "Gangwani et al. 2019, section 5.3: independent agents find one route, SVPG-JS agents several",
+            run: maze,
+        },
+    ]
+}
+
+fn err<E: std::fmt::Display>(what: &'static str) -> impl Fn(E) -> XtaskError {
+    move |e| XtaskError::Usage(format!("{what}: {e}"))
+}
+
+// ---------------------------------------------------------------- episodic
+
+/// An episodic task: how to build its training env and which dense env
+/// measures the true return.
+struct Task {
+    key: &'static str,
+    /// Registered episodic env, or a registered dense env to wrap in
+    /// `EpisodicReward`.
+    train: &'static str,
+    wrap: bool,
+    dense: &'static str,
+}
+
+const TASKS: [Task; 3] = [
+    Task {
+        key: "hopper",
+        train: "Hopper2dEpisodic-v0",
+        wrap: false,
+        dense: "Hopper2d-v0",
+    },
+    Task {
+        key: "swimmer",
+        train: "Swimmer2dEpisodic-v0",
+        wrap: false,
+        dense: "Swimmer2d-v0",
+    },
+    Task {
+        key: "pendulum",
+        train: "Pendulum-v1",
+        wrap: true,
+        dense: "Pendulum-v1",
+    },
+];
+
+const METHODS: [&str; 3] = ["ppo", "ppo_si", "a2c_sil"];
+
+fn train_env(task: &Task, copies: usize) -> Result<VecEnv> {
+    if task.wrap {
+        VecEnv::from_fn(copies, |_| {
+            Ok(Box::new(EpisodicReward::new(registry::make(task.train)?)) as Box<dyn Env>)
+        })
+        .map_err(err("stein-envs"))
+    } else {
+        VecEnv::make(task.train, copies).map_err(err("stein-envs"))
+    }
+}
+
+/// One cell: the final dense return and the learning curve (mean training
+/// return per step bin).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct EpisodicCell {
+    final_return: f64,
+    curve: Vec<(f64, f64)>,
+}
+
+/// Mean episode return in `bins` equal bins of `[0, total]` env steps (bins
+/// without an episode carry the previous value; NaN before the first).
+fn curve(episodes: &[EpisodeEnd], total: usize, bins: usize) -> Vec<(f64, f64)> {
+    let width = total.max(1) as f64 / bins as f64;
+    let mut sums = vec![(0.0, 0usize); bins];
+    for e in episodes {
+        let b = ((e.global_step as f64 / width) as usize).min(bins - 1);
+        sums[b].0 += e.ret;
+        sums[b].1 += 1;
+    }
+    let mut last = f64::NAN;
+    sums.iter()
+        .enumerate()
+        .map(|(b, (s, c))| {
+            if *c > 0 {
+                last = s / *c as f64;
+            }
+            ((b as f64 + 1.0) * width, last)
+        })
+        .collect()
+}
+
+/// The settings of one profile.
+struct EpisodicScale {
+    steps: usize,
+    hidden: Vec<usize>,
+    ppo_steps: usize,
+    ppo_lr: f64,
+    sil_batch: usize,
+}
+
+fn base_ppo(s: &EpisodicScale) -> PpoParams {
+    let mut ppo = SelfImitationParams::default().ppo;
+    ppo.run.num_steps = s.ppo_steps;
+    ppo.num_minibatches = (s.ppo_steps / 64).max(1);
+    ppo.run.adam = AdamParams::with_lr(s.ppo_lr);
+    ppo.run.agent.actor_hidden = s.hidden.clone();
+    ppo.run.agent.critic_hidden = s.hidden.clone();
+    ppo
+}
+
+fn episodic_cell(task: &Task, method: &str, seed: u64, s: &EpisodicScale) -> Result<EpisodicCell> {
+    let (agent, episodes): (Agent, Vec<EpisodeEnd>) = match method {
+        "ppo" => {
+            let mut ppo = base_ppo(s);
+            ppo.normalize_advantage = true;
+            let est = ppo.check().map_err(err("stein-pg"))?;
+            let r = stein_pg::train_on(
+                train_env(task, 1)?,
+                task.train,
+                &est,
+                &est.get().run,
+                seed,
+                s.steps,
+                None,
+            )
+            .map_err(err("stein-pg"))?;
+            (r.agent, r.episodes)
+        }
+        "ppo_si" => {
+            let mut p = SelfImitationParams {
+                ppo: base_ppo(s),
+                ..Default::default()
+            };
+            p.si_critic.hidden = s.hidden.clone();
+            p.si_critic.adam = p.ppo.run.adam;
+            p.si_critic.minibatches = p.ppo.num_minibatches;
+            p.discriminator.hidden = s.hidden.clone();
+            let params = p.check().map_err(err("stein-sidp"))?;
+            let mut si = SelfImitation::on_vec_env(train_env(task, 1)?, &params, seed)
+                .map_err(err("stein-sidp"))?;
+            si.run(s.steps).map_err(err("stein-sidp"))?;
+            (si.agent().clone(), si.episodes().to_vec())
+        }
+        _ => {
+            let mut p = SilParams {
+                batch: s.sil_batch,
+                ..Default::default()
+            };
+            p.a2c.run.agent.actor_hidden = s.hidden.clone();
+            p.a2c.run.agent.critic_hidden = s.hidden.clone();
+            p.a2c.run.agent.activation = Activation::Tanh;
+            let params = p.check().map_err(err("stein-sidp"))?;
+            let copies = params.get().a2c.run.num_envs;
+            let mut sil = Sil::on_vec_env(train_env(task, copies)?, &params, seed)
+                .map_err(err("stein-sidp"))?;
+            sil.run(s.steps).map_err(err("stein-sidp"))?;
+            (sil.agent().clone(), sil.episodes().to_vec())
+        }
+    };
+    let eval = evaluate(&agent, task.dense, 5, 1_000_000 + seed, true).map_err(err("stein-pg"))?;
+    Ok(EpisodicCell {
+        final_return: eval.iter().sum::<f64>() / eval.len().max(1) as f64,
+        curve: curve(&episodes, s.steps, 30),
+    })
+}
+
+fn episodic(ctx: &RunCtx) -> Result<Outcome> {
+    let scale = ctx.profile.pick(
+        EpisodicScale {
+            steps: 12_288,
+            hidden: vec![64, 64],
+            ppo_steps: 1024,
+            ppo_lr: 3e-4,
+            sil_batch: 64,
+        },
+        EpisodicScale {
+            steps: 1_000_000,
+            hidden: vec![100, 100],
+            ppo_steps: 2048,
+            ppo_lr: 1e-4,
+            sil_batch: 512,
+        },
+    );
+    let configs: Vec<String> = TASKS
+        .iter()
+        .flat_map(|t| METHODS.iter().map(move |m| format!("{}_{m}", t.key)))
+        .collect();
+    ctx.progress.set_length((configs.len() * ctx.seeds) as u64);
+    let cells = ctx.over_grid(&configs, |config, seed, _rng| {
+        let (task, method) = TASKS
+            .iter()
+            .find_map(|t| {
+                config
+                    .strip_prefix(t.key)
+                    .and_then(|m| m.strip_prefix('_'))
+                    .map(|m| (t, m))
+            })
+            .ok_or_else(|| XtaskError::Usage(format!("unknown config {config}")))?;
+        let c = episodic_cell(task, method, seed, &scale)?;
+        ctx.progress.inc(1);
+        Ok(c)
+    })?;
+    let mut out = Outcome::default();
+    let mut header = vec!["seed".to_string()];
+    header.extend(configs.iter().map(|c| format!("{c}_return")));
+    out.table = Table {
+        header,
+        rows: Vec::new(),
+    };
+    for s in 0..ctx.seeds {
+        let mut row = vec![s as f64];
+        row.extend(cells.iter().map(|c| c[s].final_return));
+        out.table.push(row);
+    }
+    for (config, c) in configs.iter().zip(&cells) {
+        let vals: Vec<f64> = c.iter().map(|x| x.final_return).collect();
+        let about = format!(
+            "{config}: deterministic final policy on the dense env (5 episodes), mean over {} seeds",
+            ctx.seeds
+        );
+        out.metrics.push(Metric::over_seeds(
+            &format!("{config}_return"),
+            &vals,
+            &about,
+        ));
+    }
+    // The issue's threshold: PPO + SI beats PPO on every task (mean over seeds).
+    for t in &TASKS {
+        let m = |method: &str| {
+            out.metrics
+                .iter()
+                .find(|x| x.key == format!("{}_{method}_return", t.key))
+                .map_or(f64::NAN, |x| x.value)
+        };
+        let gap = m("ppo_si") - m("ppo");
+        out.metrics.push(
+            Metric::new(
+                &format!("{}_si_minus_ppo", t.key),
+                gap,
+                "ppo_si_return - ppo_return (PPO + self-imitation beats PPO: > 0)",
+            )
+            .at_least(f64::MIN_POSITIVE, "issue 7"),
+        );
+    }
+    for (ti, t) in TASKS.iter().enumerate() {
+        let file = format!("curves_{}.png", t.key);
+        let series: Vec<(String, Vec<(f64, f64)>)> = METHODS
+            .iter()
+            .enumerate()
+            .map(|(mi, m)| {
+                let c = &cells[ti * METHODS.len() + mi];
+                (m.to_string(), mean_curve(c.iter().map(|x| &x.curve)))
+            })
+            .collect();
+        let text = line_plot(
+            &ctx.path(&file),
+            &format!("{} (episodic reward)", t.key),
+            &series,
+        )?;
+        if !text {
+            out.notes.push(format!(
+                "No usable font: {file} has no labels (blue ppo, red ppo_si, green a2c_sil)."
+            ));
+        }
+        out.files.push(file);
+    }
+    out.config("steps_per_run", scale.steps);
+    out.config("ppo_steps_per_batch", scale.ppo_steps);
+    out.config("ppo_lr", scale.ppo_lr);
+    out.config("hidden", format!("{:?}", scale.hidden));
+    out.config("sil_batch", scale.sil_batch);
+    out.notes.push(format!(
+        "Each run: {} env steps. PPO: 1 env, {} steps per batch, 5 epochs, minibatches of 64, clip 0.2, Adam {} \
+         (the paper's 1e-4 and 2048 at the paper profile), {:?} tanh networks; PPO + SI: the same PPO with nu = 0.8, \
+         buffer of 10 trajectories, discriminator and SI critic of the same size; A2C + SIL: SB3's A2C (8 envs x 5 steps) \
+         with 4 SIL updates of {} transitions per iteration. Pendulum pays only negative returns, so SIL stores nothing there \
+         (Oh et al. keep positive-return episodes only) and a2c_sil is plain A2C on it.",
+        scale.steps, scale.ppo_steps, scale.ppo_lr, scale.hidden, scale.sil_batch
+    ));
+    out.notes.push(
+        "Learning curves: mean training return (the episodic reward sums to the dense return) per bin of steps, mean over seeds."
+            .into(),
+    );
+    Ok(out)
+}
+
+/// The mean over seeds of curves on the same bins (NaN entries skipped).
+fn mean_curve<'a>(curves: impl Iterator<Item = &'a Vec<(f64, f64)>>) -> Vec<(f64, f64)> {
+    let all: Vec<&Vec<(f64, f64)>> = curves.collect();
+    let bins = all.first().map_or(0, |c| c.len());
+    (0..bins)
+        .filter_map(|b| {
+            let vals: Vec<f64> = all
+                .iter()
+                .filter_map(|c| c.get(b).map(|p| p.1))
+                .filter(|v| v.is_finite())
+                .collect();
+            (!vals.is_empty()).then(|| (all[0][b].0, vals.iter().sum::<f64>() / vals.len() as f64))
+        })
+        .collect()
+}
+
+const COLOURS: [RGBColor; 3] = [BLUE, RED, RGBColor(0, 150, 0)];
+
+fn line_plot(
+    path: &std::path::Path,
+    title: &str,
+    series: &[(String, Vec<(f64, f64)>)],
+) -> Result<bool> {
+    let pts = series.iter().flat_map(|s| s.1.iter());
+    let (mut x1, mut y0, mut y1) = (1.0f64, f64::INFINITY, f64::NEG_INFINITY);
+    for (x, y) in pts {
+        x1 = x1.max(*x);
+        y0 = y0.min(*y);
+        y1 = y1.max(*y);
+    }
+    if !y0.is_finite() {
+        (y0, y1) = (0.0, 1.0);
+    }
+    let pad = ((y1 - y0) * 0.05).max(1e-6);
+    png(path, (720, 480), |root, text| {
+        let mut b = ChartBuilder::on(root);
+        b.margin(12);
+        if text {
+            b.caption(title, ("sans-serif", 20))
+                .x_label_area_size(30)
+                .y_label_area_size(50);
+        }
+        let mut chart = b
+            .build_cartesian_2d(0.0..x1, (y0 - pad)..(y1 + pad))
+            .map_err(|e| e.to_string())?;
+        let mut mesh = chart.configure_mesh();
+        if text {
+            mesh.x_desc("env steps").y_desc("return");
+        } else {
+            mesh.disable_x_axis().disable_y_axis();
+        }
+        mesh.draw().map_err(|e| e.to_string())?;
+        for (k, (name, s)) in series.iter().enumerate() {
+            let c = COLOURS[k % COLOURS.len()];
+            let drawn = chart
+                .draw_series(LineSeries::new(s.iter().copied(), c.stroke_width(2)))
+                .map_err(|e| e.to_string())?;
+            if text {
+                drawn
+                    .label(name.as_str())
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+            }
+        }
+        if text {
+            chart
+                .configure_series_labels()
+                .border_style(BLACK)
+                .background_style(WHITE.mix(0.8))
+                .draw()
+                .map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    })
+}
+
+// ---------------------------------------------------------------- maze
+
+const MAZE: &str = "TwoRouteMazeDense-v0";
+const MAZE_METHODS: [&str; 3] = ["independent", "svpg_rbf", "svpg_js"];
+
+/// One seed of the maze: per method, each particle's route and path.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct MazeCell {
+    /// `[method]`: distinct routes among the particles.
+    routes: Vec<usize>,
+    /// `[method][particle]`: "upper", "lower" or "none".
+    particle_routes: Vec<Vec<String>>,
+    /// `[method][particle]`: the deterministic path, `[x, y]` per step.
+    paths: Vec<Vec<Vec<[f64; 2]>>>,
+}
+
+struct MazeScale {
+    particles: usize,
+    envs: usize,
+    iterations: usize,
+    js_steps: usize,
+    js_batch: usize,
+}
+
+fn route_name(r: Route) -> &'static str {
+    match r {
+        Route::Upper => "upper",
+        Route::Lower => "lower",
+        Route::None => "none",
+    }
+}
+
+/// Each particle's deterministic path from the start (one episode, the same
+/// reset seed for all).
+fn maze_paths(agent: &Agent, seed: u64) -> Result<Vec<Vec<[f64; 2]>>> {
+    let n = agent.n();
+    let mut envs: Vec<Box<dyn Env>> = (0..n)
+        .map(|_| registry::make(MAZE))
+        .collect::<std::result::Result<_, _>>()
+        .map_err(err("stein-envs"))?;
+    let mut obs = Vec::with_capacity(2 * n);
+    for e in &mut envs {
+        obs.extend(e.reset(Some(seed)).map_err(err("stein-envs"))?);
+    }
+    let mut paths: Vec<Vec<[f64; 2]>> = (0..n)
+        .map(|i| vec![[obs[2 * i] as f64, obs[2 * i + 1] as f64]])
+        .collect();
+    let mut done = vec![false; n];
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+    while done.iter().any(|d| !d) {
+        let x = Tensor::from_slice(&obs, (n, 1, 2), &Device::Cpu).map_err(err("candle"))?;
+        let (a, _) = agent.act(&x, &mut rng, true).map_err(err("stein-pg"))?;
+        for i in 0..n {
+            if done[i] {
+                continue;
+            }
+            let act = [a[2 * i].clamp(-1.0, 1.0), a[2 * i + 1].clamp(-1.0, 1.0)];
+            let t = envs[i]
+                .step(Action::Continuous(&act))
+                .map_err(err("stein-envs"))?;
+            obs[2 * i] = t.obs[0];
+            obs[2 * i + 1] = t.obs[1];
+            paths[i].push([t.obs[0] as f64, t.obs[1] as f64]);
+            done[i] = t.terminated || t.truncated;
+        }
+    }
+    Ok(paths)
+}
+
+fn maze_cell(seed: u64, rng: &mut rand_chacha::ChaCha8Rng, s: &MazeScale) -> Result<MazeCell> {
+    let mut cell = MazeCell {
+        routes: Vec::new(),
+        particle_routes: Vec::new(),
+        paths: Vec::new(),
+    };
+    // One initial policy shared by every particle (plus a 1e-3 jitter, so the
+    // RBF's median bandwidth is defined): Independent agents then share its
+    // bias, and only an interaction can spread them over the routes.
+    let init_seed: u64 = rng.random();
+    let jitter_seed: u64 = rng.random();
+    for method in MAZE_METHODS {
+        let mut p = SvpgParams::small();
+        p.method = if method == "independent" {
+            Method::Independent
+        } else {
+            Method::Svpg
+        };
+        p.num_particles = s.particles;
+        p.num_envs = s.envs;
+        p.num_steps = stein_envs::tasks::maze::MAZE_HORIZON;
+        p.sampling = Sampling::FreshEpisodes;
+        p.alpha = stein_ops::Schedule::Constant(1.0);
+        p.policy_adam = AdamParams::with_lr(3e-3);
+        p.critic_adam = AdamParams::with_lr(3e-3);
+        p.agent.actor_hidden = vec![32, 32];
+        p.agent.critic_hidden = vec![32, 32];
+        p.agent.actor_output_gain = 1.0;
+        p.agent.log_std_init = -1.0;
+        let params = p.check().map_err(err("stein-svpg"))?;
+        let a2c = stein_pg::A2cParams {
+            gae_lambda: 0.95,
+            normalize_advantage: true,
+            ..Default::default()
+        }
+        .check()
+        .map_err(err("stein-pg"))?;
+        let agent = match method {
+            "svpg_js" => {
+                let js = JsParams {
+                    steps: s.js_steps,
+                    batch: s.js_batch,
+                    omega: OmegaSchedule::Linear { iterations: 100 },
+                    ..Default::default()
+                }
+                .check()
+                .map_err(err("stein-sidp"))?;
+                let rep = JsRepulsion::new(
+                    &js,
+                    &p.agent,
+                    2,
+                    &stein_envs::Space::uniform_box(2, -1.0, 1.0),
+                    s.particles,
+                    seed,
+                )
+                .map_err(err("stein-sidp"))?;
+                let mut svpg = Svpg::with_repulsion(MAZE, &params, a2c, rep, seed)
+                    .map_err(err("stein-svpg"))?;
+                shared_init(svpg.agent(), init_seed, jitter_seed)?;
+                svpg.run(s.iterations, None).map_err(err("stein-svpg"))?;
+                svpg.agent().clone()
+            }
+            _ => {
+                let mut svpg = Svpg::new(MAZE, &params, a2c, seed).map_err(err("stein-svpg"))?;
+                shared_init(svpg.agent(), init_seed, jitter_seed)?;
+                svpg.run(s.iterations, None).map_err(err("stein-svpg"))?;
+                svpg.agent().clone()
+            }
+        };
+        let paths = maze_paths(&agent, 7_000 + seed)?;
+        let routes: Vec<Route> = paths.iter().map(|p| route_of(p)).collect();
+        let mut distinct: Vec<Route> = routes
+            .iter()
+            .copied()
+            .filter(|r| *r != Route::None)
+            .collect();
+        distinct.sort_by_key(|r| route_name(*r));
+        distinct.dedup();
+        cell.routes.push(distinct.len());
+        cell.particle_routes
+            .push(routes.iter().map(|r| route_name(*r).to_string()).collect());
+        cell.paths.push(paths);
+    }
+    Ok(cell)
+}
+
+/// Sets every particle's actor to one draw (particle 0 of an ensemble drawn
+/// from `init_seed`) plus `N(0, 1e-3)` per entry from `jitter_seed`.
+fn shared_init(agent: &Agent, init_seed: u64, jitter_seed: u64) -> Result<()> {
+    use rand::SeedableRng;
+    let actor = &agent.actor;
+    let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(init_seed);
+    let fresh = stein_nn::Ensemble::new(actor.spec().clone(), 1, &mut r, actor.device())
+        .map_err(err("stein-nn"))?;
+    let base = fresh.particle(0).map_err(err("stein-nn"))?;
+    let mut j = rand_chacha::ChaCha8Rng::seed_from_u64(jitter_seed);
+    let normal = rand_distr::Normal::new(0.0f32, 1e-3).map_err(err("rand"))?;
+    let mut flat = Vec::with_capacity(base.len() * actor.n());
+    for _ in 0..actor.n() {
+        flat.extend(
+            base.iter()
+                .map(|v| v + rand_distr::Distribution::sample(&normal, &mut j)),
+        );
+    }
+    actor.set_flat(&flat).map_err(err("stein-nn"))
+}
+
+fn maze(ctx: &RunCtx) -> Result<Outcome> {
+    let scale = ctx.profile.pick(
+        MazeScale {
+            particles: 6,
+            envs: 2,
+            iterations: 50,
+            js_steps: 3,
+            js_batch: 64,
+        },
+        MazeScale {
+            particles: 8,
+            envs: 10,
+            iterations: 300,
+            js_steps: 20,
+            js_batch: 256,
+        },
+    );
+    let seeds = ctx.seeds.max(5);
+    ctx.progress.set_length(seeds as u64);
+    let cells = ctx.over_seeds_n(seeds, |seed, rng| {
+        let c = maze_cell(seed, rng, &scale)?;
+        ctx.progress.inc(1);
+        Ok(c)
+    })?;
+    let mut out = Outcome::default();
+    let mut header = vec!["seed".to_string()];
+    header.extend(MAZE_METHODS.iter().map(|m| format!("{m}_routes")));
+    out.table = Table {
+        header,
+        rows: Vec::new(),
+    };
+    for (s, c) in cells.iter().enumerate() {
+        let mut row = vec![s as f64];
+        row.extend(c.routes.iter().map(|r| *r as f64));
+        out.table.push(row);
+    }
+    for (k, m) in MAZE_METHODS.iter().enumerate() {
+        let vals: Vec<f64> = cells.iter().map(|c| c.routes[k] as f64).collect();
+        let about = format!(
+            "{m}: distinct routes (upper/lower) of the {} particles' final deterministic policies, mean over {seeds} seeds",
+            scale.particles
+        );
+        let metric = Metric::over_seeds(&format!("{m}_routes"), &vals, &about);
+        out.metrics.push(match *m {
+            "independent" => metric.at_most(1.2, "issue 7"),
+            "svpg_js" => metric.at_least(1.8, "issue 7"),
+            _ => metric,
+        });
+    }
+    for (s, c) in cells.iter().enumerate() {
+        for (k, m) in MAZE_METHODS.iter().enumerate() {
+            out.notes
+                .push(format!("seed {s}, {m}: {}", c.particle_routes[k].join(" ")));
+        }
+    }
+    let file = "maze_paths.png";
+    let text = maze_plot(&ctx.path(file), &cells)?;
+    if !text {
+        out.notes
+            .push("No usable font: maze_paths.png has no labels (rows: independent, svpg_rbf, svpg_js; columns: seeds).".into());
+    }
+    out.files.push(file.into());
+    out.config("particles", scale.particles);
+    out.config("envs_per_particle", scale.envs);
+    out.config("iterations", scale.iterations);
+    out.config("js_density_steps", scale.js_steps);
+    out.config("js_density_batch", scale.js_batch);
+    out.config("seeds", seeds);
+    out.notes.push(format!(
+        "{} particles, A2C (GAE 0.95) over {} fresh 100-step episodes each per iteration, {} iterations, alpha 1, Adam 3e-3, \
+         32-32 tanh, initial log-std -1; all particles of a seed start from one shared initial policy (plus a 1e-3 jitter). SVPG-JS: T 0.5, \
+         omega annealed linearly from 1 to 0 over 100 iterations (0.5 at the end of the quick profile's 50), {} density-network steps of {} pairs per particle per iteration. Routes are counted from route_of (the last corridor \
+         a path is in); a path in neither corridor counts as none.",
+        scale.particles, scale.envs, scale.iterations, scale.js_steps, scale.js_batch
+    ));
+    Ok(out)
+}
+
+fn maze_plot(path: &std::path::Path, cells: &[MazeCell]) -> Result<bool> {
+    let cols = cells.len().max(1);
+    let rows = MAZE_METHODS.len();
+    png(
+        path,
+        (300 * cols as u32, 260 * rows as u32),
+        |root, text| {
+            let areas = root.split_evenly((rows, cols));
+            for (k, m) in MAZE_METHODS.iter().enumerate() {
+                for (s, cell) in cells.iter().enumerate() {
+                    let area = &areas[k * cols + s];
+                    let mut b = ChartBuilder::on(area);
+                    b.margin(6);
+                    if text {
+                        b.caption(
+                            format!("{m}, seed {s}: {} routes", cell.routes[k]),
+                            ("sans-serif", 14),
+                        );
+                    }
+                    let mut chart = b
+                        .build_cartesian_2d(ARENA.x0..ARENA.x1, ARENA.y0..ARENA.y1)
+                        .map_err(|e| e.to_string())?;
+                    chart
+                        .draw_series(WALLS.iter().map(|w| {
+                            Rectangle::new([(w.x0, w.y0), (w.x1, w.y1)], BLACK.mix(0.6).filled())
+                        }))
+                        .map_err(|e| e.to_string())?;
+                    chart
+                        .draw_series(std::iter::once(Circle::new(
+                            (GOAL[0], GOAL[1]),
+                            (GOAL_RADIUS * 25.0) as i32,
+                            GREEN.mix(0.5).filled(),
+                        )))
+                        .map_err(|e| e.to_string())?;
+                    chart
+                        .draw_series(std::iter::once(Rectangle::new(
+                            [(ARENA.x0, ARENA.y0), (ARENA.x1, ARENA.y1)],
+                            BLACK.stroke_width(1),
+                        )))
+                        .map_err(|e| e.to_string())?;
+                    let paths = &cell.paths[k];
+                    for (i, p) in paths.iter().enumerate() {
+                        let c = HSLColor(i as f64 / paths.len().max(1) as f64, 0.8, 0.45);
+                        chart
+                            .draw_series(LineSeries::new(
+                                p.iter().map(|q| (q[0], q[1])),
+                                c.stroke_width(2),
+                            ))
+                            .map_err(|e| e.to_string())?;
+                    }
+                }
+            }
+            Ok(())
+        },
+    )
+}
