@@ -37,6 +37,11 @@ pub fn registry() -> Vec<Bench> {
         name: "svgd-parts",
         description: "where an n = 1000, d = 10 direction's time goes: RBF with a fixed bandwidth, RBF with the median, the whole direction",
         run: svgd_parts,
+    },
+    Bench {
+        name: "sql",
+        description: "soft Q-learning gradient updates per second on multigoal (batch 128, K = 32, M = 16, 2 x 100 ReLU), DDPG's beside it",
+        run: crate::experiments::sql::bench,
     }]
 }
 

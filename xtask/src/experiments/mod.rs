@@ -9,6 +9,7 @@
 pub mod bayes;
 pub mod pg;
 pub mod selftest;
+pub mod sql;
 pub mod sidp;
 pub mod svgd;
 pub mod svpg;
@@ -36,6 +37,7 @@ pub fn registry() -> Vec<Experiment> {
     all.extend(svgd::experiments());
     all.extend(bayes::experiments());
     all.extend(pg::experiments());
+    all.extend(sql::experiments());
     all.extend(sidp::experiments());
     all.extend(svpg::experiments());
     if selftest::enabled() {

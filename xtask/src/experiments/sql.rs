@@ -1,0 +1,681 @@
+//! Soft Q-learning family (stein-sql; Haarnoja et al. 2017, REFERENCES section 5):
+//! the multigoal figure against DDPG, Pendulum-v1 and the rapier swimmer.
+
+use super::{Experiment, Metric, Outcome, Table};
+use crate::error::{Result, XtaskError};
+use crate::report::png;
+use crate::sweep::{Profile, RunCtx};
+use candle_core::Device;
+use plotters::prelude::*;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use stein_envs::tasks::multigoal::{goal_at, goal_cost, GOALS};
+use stein_sql::{
+    train, Ddpg, DdpgParams, EvalOptions, RunConfig, Sql, SqlParams, TargetUpdate, TrainReport,
+};
+
+/// The experiments of this family.
+pub fn experiments() -> Vec<Experiment> {
+    vec![
+        Experiment {
+            name: "sql-multigoal",
+            description: "Soft Q-learning (amortized SVGD sampler) and DDPG on the multigoal task; 10 evaluation rollouts from the origin",
+            paper: "Haarnoja et al. 2017, Fig. 1: SQL's rollouts reach all four goals, DDPG commits to one",
+            run: multigoal,
+        },
+        Experiment {
+            name: "sql-pendulum",
+            description: "Soft Q-learning on Pendulum-v1, 30,000 environment steps",
+            paper: "Pendulum-v1 counts as solved around -200 (off-policy methods within tens of thousands of steps); the SQL paper has no Pendulum result",
+            run: pendulum,
+        },
+        Experiment {
+            name: "sql-swimmer",
+            description: "Soft Q-learning on the rapier swimmer (Swimmer2d-v0): forward progress per 1000-step episode",
+            paper: "Haarnoja et al. 2017, swimmer: every SQL run swims forward (no table)",
+            run: swimmer,
+        },
+    ]
+}
+
+fn sql_err(e: stein_sql::SqlError) -> XtaskError {
+    XtaskError::Library(format!("stein-sql: {e}"))
+}
+
+/// Builds the learner for `env` from the cell's RNG and trains it.
+fn run_sql(
+    params: &SqlParams,
+    cfg: &RunConfig,
+    rng: &mut ChaCha8Rng,
+) -> Result<(Sql, TrainReport)> {
+    let env = stein_envs::registry::make(&cfg.env).map_err(|e| sql_err(e.into()))?;
+    let (obs, act) = stein_sql::env_dims(env.as_ref()).map_err(sql_err)?;
+    let valid = params.check().map_err(sql_err)?;
+    let mut sql = Sql::new(obs, act, &valid, rng, &Device::Cpu).map_err(sql_err)?;
+    let report = train(&mut sql, cfg, rng).map_err(sql_err)?;
+    Ok((sql, report))
+}
+
+// ---------------------------------------------------------------- multigoal
+
+/// The states of the paper's Q panels.
+const Q_STATES: [[f32; 2]; 3] = [[-2.5, 0.0], [0.0, 0.0], [2.5, 2.5]];
+/// Grid points per axis of the Q panels over `[-1, 1]^2`.
+const Q_GRID: usize = 31;
+/// Sampled actions shown per Q panel.
+const Q_SAMPLES: usize = 50;
+
+/// What one multigoal cell returns (everything the metrics and the plot need).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct GoalCell {
+    /// Distinct goals reached by the 10 evaluation rollouts.
+    goals_reached: usize,
+    /// Rollouts ending at each goal.
+    goal_counts: [usize; 4],
+    mean_return: f64,
+    /// Each rollout's positions, flat `(x, y)` pairs.
+    paths: Vec<Vec<f32>>,
+    /// `Q(s, a)` on the action grid at each of [`Q_STATES`], row-major (a_y outer).
+    q_grids: Vec<Vec<f32>>,
+    /// Sampled (SQL) or chosen (DDPG) actions at each of [`Q_STATES`].
+    actions: Vec<Vec<f32>>,
+    updates: u64,
+}
+
+/// The cell of a trained learner: goals from the final evaluation, `Q` on the
+/// action grid at [`Q_STATES`], and `actions_at(state)` there.
+fn goal_cell(
+    critic: &stein_sql::Critic,
+    report: &TrainReport,
+    mut actions_at: impl FnMut(&[f32]) -> Result<Vec<f32>>,
+) -> Result<GoalCell> {
+    let mut counts = [0usize; 4];
+    for e in &report.final_eval {
+        if e.terminated {
+            if let Some(g) = goal_at([e.final_state[0], e.final_state[1]]) {
+                counts[g] += 1;
+            }
+        }
+    }
+    let grid: Vec<f32> = (0..Q_GRID)
+        .map(|i| -1.0 + 2.0 * i as f32 / (Q_GRID - 1) as f32)
+        .collect();
+    let mut acts = Vec::with_capacity(Q_GRID * Q_GRID * 2);
+    for ay in &grid {
+        for ax in &grid {
+            acts.extend_from_slice(&[*ax, *ay]);
+        }
+    }
+    let mut q_grids = Vec::new();
+    let mut actions = Vec::new();
+    for s in Q_STATES {
+        let obs: Vec<f32> = (0..Q_GRID * Q_GRID).flat_map(|_| s).collect();
+        q_grids.push(critic.q_of(&obs, &acts).map_err(sql_err)?);
+        actions.push(actions_at(&s)?);
+    }
+    Ok(GoalCell {
+        goals_reached: counts.iter().filter(|c| **c > 0).count(),
+        goal_counts: counts,
+        mean_return: report.final_return(),
+        paths: report.final_eval.iter().map(|e| e.path.clone()).collect(),
+        q_grids,
+        actions,
+        updates: report.updates,
+    })
+}
+
+fn multigoal_config(steps: usize, seed: u64) -> RunConfig {
+    let mut cfg = RunConfig::new("MultiGoal-v0", steps, seed);
+    cfg.eval = EvalOptions {
+        episodes: 10,
+        seed: 1_000_000 + 7919 * seed,
+        // Rollouts from the origin as the env starts them, s0 ~ N(0, 0.1^2 I)
+        // (as the authors' evaluation): a deterministic actor can still only
+        // tell the ten starts apart by these small offsets.
+        start_state: None,
+        record_paths: true,
+    };
+    cfg
+}
+
+fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
+    // The issue's threshold is a mean over 5 seeds: the quick profile runs 5
+    // unless --seeds asked for another number (3 is taken as the default).
+    let seeds = match ctx.profile {
+        Profile::Quick if ctx.seeds == Profile::Quick.default_seeds() => 5,
+        _ => ctx.seeds,
+    };
+    // Ours: the paper's figure gives no step count; 20,000 steps is 200 of the
+    // code's 100-step epochs.
+    let steps = ctx.profile.pick(5000usize, 20_000);
+    let mut sql = SqlParams::paper().multigoal();
+    if ctx.profile == Profile::Quick {
+        // Quick: the code's 32 kernel and 16 value particles instead of the
+        // paper's 100 and 50 (the sampler update's cost grows with K), and a
+        // hard target copy every 100 updates instead of 1000, so that 5000
+        // steps see 49 copies (value propagation needs several).
+        sql.kernel_particles = 32;
+        sql.value_particles = 16;
+        sql.q.target_update = TargetUpdate::Hard { interval: 100 };
+    }
+    sql.q.replay_capacity = steps;
+    let ddpg = DdpgParams::sharing(&sql);
+    ctx.progress.set_length(2 * seeds as u64);
+
+    let sql_cells = ctx.over_seeds_n(seeds, |seed, rng| {
+        let cfg = multigoal_config(steps, seed);
+        let (learner, report) = run_sql(&sql, &cfg, rng)?;
+        let cell = goal_cell(learner.critic(), &report, |s| {
+            learner.sample_actions(s, Q_SAMPLES, rng).map_err(sql_err)
+        })?;
+        ctx.progress.inc(1);
+        Ok(cell)
+    })?;
+    let ddpg_cells = ctx.over_seeds_n(seeds, |seed, rng| {
+        let cfg = multigoal_config(steps, seed);
+        let valid = ddpg.check().map_err(sql_err)?;
+        let mut learner = Ddpg::new(2, 2, &valid, rng, &Device::Cpu).map_err(sql_err)?;
+        let report = train(&mut learner, &cfg, rng).map_err(sql_err)?;
+        let cell = goal_cell(learner.critic(), &report, |s| {
+            learner.action(s, false, rng).map_err(sql_err)
+        })?;
+        ctx.progress.inc(1);
+        Ok(cell)
+    })?;
+
+    let mut table = Table::new(&[
+        "method",
+        "seed",
+        "goals_reached",
+        "goal_0",
+        "goal_1",
+        "goal_2",
+        "goal_3",
+        "mean_return",
+    ]);
+    for (m, cells) in [&sql_cells, &ddpg_cells].iter().enumerate() {
+        for (seed, c) in cells.iter().enumerate() {
+            let mut row = vec![m as f64, seed as f64, c.goals_reached as f64];
+            row.extend(c.goal_counts.iter().map(|v| *v as f64));
+            row.push(c.mean_return);
+            table.push(row);
+        }
+    }
+    let goals = |cells: &[GoalCell]| {
+        cells
+            .iter()
+            .map(|c| c.goals_reached as f64)
+            .collect::<Vec<_>>()
+    };
+    let returns = |cells: &[GoalCell]| cells.iter().map(|c| c.mean_return).collect::<Vec<_>>();
+    let mut out = Outcome {
+        table,
+        ..Default::default()
+    };
+    out.metrics.push(
+        Metric::over_seeds(
+            "goals_reached",
+            &goals(&sql_cells),
+            "SQL: distinct goals reached by 10 evaluation rollouts from the origin (stochastic policy), mean over seeds",
+        )
+        .paper(4.0)
+        .at_least(3.5, "issue 6"),
+    );
+    out.metrics.push(
+        Metric::over_seeds(
+            "ddpg_goals_reached",
+            &goals(&ddpg_cells),
+            "DDPG: distinct goals reached by 10 evaluation rollouts from the origin (deterministic actor), mean over seeds",
+        )
+        .paper(1.0)
+        .at_most(1.5, "issue 6"),
+    );
+    out.metrics.push(Metric::over_seeds(
+        "sql_eval_return",
+        &returns(&sql_cells),
+        "SQL: mean return of the 10 evaluation rollouts, mean over seeds",
+    ));
+    out.metrics.push(Metric::over_seeds(
+        "ddpg_eval_return",
+        &returns(&ddpg_cells),
+        "DDPG: mean return of the 10 evaluation rollouts, mean over seeds",
+    ));
+    out.config("seeds", seeds);
+    out.notes.push(format!(
+        "{seeds} seeds: the issue's thresholds are means over 5, so the quick profile runs 5 unless --seeds asks for a number other than the default 3."
+    ));
+    out.config("env_steps", steps);
+    out.config("sql_hidden", format!("{:?}", sql.q.hidden));
+    out.config("kernel_particles", sql.kernel_particles);
+    out.config("value_particles", sql.value_particles);
+    out.config("batch", sql.q.batch_size);
+    out.config("reward_scale", sql.q.reward_scale);
+    out.config("q_lr", sql.q.q_adam.lr);
+    out.config("policy_lr", sql.policy_adam.lr);
+    out.config("ddpg_exploration_std", ddpg.exploration_std);
+    out.notes.push(format!(
+        "Preset: SqlParams::paper().multigoal() (hidden {:?}, batch {}, reward scale {}, training from step {}){}; \
+         DDPG shares the Q network, buffer, batch and schedule (DdpgParams::sharing). metrics.csv: method 0 = SQL, 1 = DDPG.",
+        sql.q.hidden,
+        sql.q.batch_size,
+        sql.q.reward_scale,
+        sql.q.learning_starts,
+        if ctx.profile == Profile::Quick {
+            format!(
+                ", with K = {} kernel and M = {} value particles and a hard target copy every 100 updates in the quick profile",
+                sql.kernel_particles, sql.value_particles
+            )
+        } else {
+            String::new()
+        }
+    ));
+    if let (Some(s), Some(d)) = (sql_cells.first(), ddpg_cells.first()) {
+        let file = "multigoal.png";
+        let text = multigoal_plot(&ctx.path(file), s, d)?;
+        if !text {
+            out.notes
+                .push("No usable font: multigoal.png has no labels.".into());
+        }
+        out.files.push(file.into());
+        out.notes.push(
+            "multigoal.png (seed 0): top row SQL, bottom row DDPG; left the 10 evaluation rollouts over the \
+             contour bands of -min_g ||s - g||^2, then Q(s, .) over [-1, 1]^2 at (-2.5, 0), (0, 0), (2.5, 2.5) \
+             with the policy's actions (white)."
+                .into(),
+        );
+    }
+    Ok(out)
+}
+
+/// A colour for `t` in `[0, 1]`, quantised into bands (filled contours).
+fn band_colour(t: f64) -> RGBColor {
+    let bands = 12.0;
+    let t = ((t.clamp(0.0, 1.0) * bands).floor() / bands).min(1.0);
+    // viridis-like: dark blue -> teal -> yellow.
+    let lerp = |a: f64, b: f64, u: f64| (a + (b - a) * u) as u8;
+    if t < 0.5 {
+        let u = t / 0.5;
+        RGBColor(
+            lerp(68.0, 33.0, u),
+            lerp(1.0, 145.0, u),
+            lerp(84.0, 140.0, u),
+        )
+    } else {
+        let u = (t - 0.5) / 0.5;
+        RGBColor(
+            lerp(33.0, 253.0, u),
+            lerp(145.0, 231.0, u),
+            lerp(140.0, 37.0, u),
+        )
+    }
+}
+
+fn multigoal_plot(path: &std::path::Path, sql: &GoalCell, ddpg: &GoalCell) -> Result<bool> {
+    png(path, (1600, 800), |root, text| {
+        let rows = root.split_evenly((2, 4));
+        for (r, (cell, name)) in [(sql, "SQL"), (ddpg, "DDPG")].iter().enumerate() {
+            // Rollouts over the reward landscape.
+            let area = &rows[4 * r];
+            let mut b = ChartBuilder::on(area);
+            b.margin(8);
+            if text {
+                b.caption(format!("{name}: 10 rollouts"), ("sans-serif", 16))
+                    .x_label_area_size(20)
+                    .y_label_area_size(28);
+            }
+            let mut chart = b
+                .build_cartesian_2d(-7.0f64..7.0, -7.0f64..7.0)
+                .map_err(|e| e.to_string())?;
+            let n = 70;
+            let cell_w = 14.0 / n as f64;
+            let worst = goal_cost([7.0, 7.0]);
+            chart
+                .draw_series((0..n * n).map(|k| {
+                    let (i, j) = (k % n, k / n);
+                    let (x, y) = (-7.0 + i as f64 * cell_w, -7.0 + j as f64 * cell_w);
+                    let c = -goal_cost([x + 0.5 * cell_w, y + 0.5 * cell_w]);
+                    let t = 1.0 - (-c) / worst;
+                    Rectangle::new([(x, y), (x + cell_w, y + cell_w)], band_colour(t).filled())
+                }))
+                .map_err(|e| e.to_string())?;
+            let mut mesh = chart.configure_mesh();
+            mesh.disable_mesh();
+            if !text {
+                mesh.disable_x_axis().disable_y_axis();
+            }
+            mesh.draw().map_err(|e| e.to_string())?;
+            for p in &cell.paths {
+                let pts: Vec<(f64, f64)> =
+                    p.chunks(2).map(|c| (c[0] as f64, c[1] as f64)).collect();
+                chart
+                    .draw_series(LineSeries::new(pts, RED.stroke_width(2)))
+                    .map_err(|e| e.to_string())?;
+            }
+            chart
+                .draw_series(
+                    GOALS
+                        .iter()
+                        .map(|g| Cross::new((g[0], g[1]), 6, WHITE.stroke_width(3))),
+                )
+                .map_err(|e| e.to_string())?;
+            // Q panels.
+            for (k, s) in Q_STATES.iter().enumerate() {
+                let area = &rows[4 * r + 1 + k];
+                let mut b = ChartBuilder::on(area);
+                b.margin(8);
+                if text {
+                    b.caption(
+                        format!("{name}: Q at ({}, {})", s[0], s[1]),
+                        ("sans-serif", 16),
+                    )
+                    .x_label_area_size(20)
+                    .y_label_area_size(28);
+                }
+                let mut chart = b
+                    .build_cartesian_2d(-1.0f64..1.0, -1.0f64..1.0)
+                    .map_err(|e| e.to_string())?;
+                let q = &cell.q_grids[k];
+                let (lo, hi) = q
+                    .iter()
+                    .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| {
+                        (a.min(*v), b.max(*v))
+                    });
+                let span = ((hi - lo) as f64).max(1e-9);
+                let w = 2.0 / (Q_GRID - 1) as f64;
+                chart
+                    .draw_series((0..Q_GRID * Q_GRID).map(|idx| {
+                        let (i, j) = (idx % Q_GRID, idx / Q_GRID);
+                        let (x, y) = (-1.0 + i as f64 * w, -1.0 + j as f64 * w);
+                        let t = (q[idx] - lo) as f64 / span;
+                        Rectangle::new(
+                            [(x - 0.5 * w, y - 0.5 * w), (x + 0.5 * w, y + 0.5 * w)],
+                            band_colour(t).filled(),
+                        )
+                    }))
+                    .map_err(|e| e.to_string())?;
+                let mut mesh = chart.configure_mesh();
+                mesh.disable_mesh();
+                if !text {
+                    mesh.disable_x_axis().disable_y_axis();
+                }
+                mesh.draw().map_err(|e| e.to_string())?;
+                chart
+                    .draw_series(
+                        cell.actions[k]
+                            .chunks(2)
+                            .map(|a| Circle::new((a[0] as f64, a[1] as f64), 3, WHITE.filled())),
+                    )
+                    .map_err(|e| e.to_string())?;
+            }
+        }
+        Ok(())
+    })
+}
+
+// ---------------------------------------------------------------- pendulum
+
+/// One Pendulum or swimmer cell: the final evaluation and the learning curve.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct CurveCell {
+    final_return: f64,
+    /// Per final-evaluation episode: its return and (swimmer) forward progress.
+    final_episodes: Vec<(f64, f64)>,
+    /// `(global_step, mean evaluation return)` during training.
+    evals: Vec<(usize, f64)>,
+    updates: u64,
+}
+
+fn curve_cell(
+    report: &TrainReport,
+    progress: impl Fn(&stein_sql::EvalEpisode) -> f64,
+) -> CurveCell {
+    CurveCell {
+        final_return: report.final_return(),
+        final_episodes: report
+            .final_eval
+            .iter()
+            .map(|e| (e.ret, progress(e)))
+            .collect(),
+        evals: report
+            .evals
+            .iter()
+            .map(|p| (p.global_step, p.mean_return))
+            .collect(),
+        updates: report.updates,
+    }
+}
+
+/// SQL on Pendulum-v1: the authors' code preset with a reward scale for the task.
+fn pendulum_params(profile: Profile, steps: usize) -> SqlParams {
+    let mut p = SqlParams::code();
+    // Ours: Pendulum's rewards lie in [-16.3, 0]; scale 5 (temperature 0.2, SAC's
+    // usual alpha) keeps the policy close to greedy.
+    p.q.reward_scale = 5.0;
+    p.q.hidden = vec![64, 64];
+    p.q.replay_capacity = steps;
+    // Ours: Polyak averaging (SAC's tau 0.005) instead of the code's hard copy
+    // every 1000 updates, which leaves only 29 copies in 30,000 steps.
+    p.q.target_update = TargetUpdate::Polyak { tau: 0.005 };
+    if profile == Profile::Quick {
+        p.q.batch_size = 64;
+        p.kernel_particles = 8;
+        p.value_particles = 8;
+    }
+    p
+}
+
+fn pendulum(ctx: &RunCtx) -> Result<Outcome> {
+    let steps = 30_000usize;
+    let params = pendulum_params(ctx.profile, steps);
+    let eval_every = 5000;
+    ctx.progress.set_length(ctx.seeds as u64);
+    let cells = ctx.over_seeds(|seed, rng| {
+        let mut cfg = RunConfig::new("Pendulum-v1", steps, seed);
+        cfg.eval_every = eval_every;
+        cfg.eval.episodes = 10;
+        // A killed sweep resumes the cell from its last checkpoint.
+        cfg.dir = Some(ctx.cell_dir("", seed)?);
+        cfg.checkpoint_every = 10_000;
+        cfg.resume = true;
+        let (_, report) = run_sql(&params, &cfg, rng)?;
+        ctx.progress.inc(1);
+        Ok(curve_cell(&report, |_| f64::NAN))
+    })?;
+    let mut table = Table::new(&["seed", "global_step", "eval_return"]);
+    for (seed, c) in cells.iter().enumerate() {
+        for (step, r) in c.evals.iter().chain([(steps, c.final_return)].iter()) {
+            table.push(vec![seed as f64, *step as f64, *r]);
+        }
+    }
+    let finals: Vec<f64> = cells.iter().map(|c| c.final_return).collect();
+    let mut out = Outcome {
+        table,
+        ..Default::default()
+    };
+    out.metrics.push(
+        Metric::over_seeds(
+            "final_return",
+            &finals,
+            "mean return of 10 evaluation episodes (stochastic sampler) after 30,000 env steps, mean over seeds",
+        )
+        .at_least(-200.0, "issue 6"),
+    );
+    describe(&mut out, &params, steps);
+    out.notes.push(format!(
+        "Preset: SqlParams::code() with reward scale 5, hidden 2 x 64 and Polyak targets (tau 0.005), all ours for this task{}. \
+         Evaluation every {eval_every} steps and at the end: 10 episodes of the stochastic sampler. metrics.csv: the evaluation curve per seed.",
+        if ctx.profile == Profile::Quick {
+            "; quick profile: batch 64, K = 8 kernel and M = 8 value particles (the code: 128, 16, 16)"
+        } else {
+            ""
+        }
+    ));
+    Ok(out)
+}
+
+fn describe(out: &mut Outcome, p: &SqlParams, steps: usize) {
+    out.config("env_steps", steps);
+    out.config("hidden", format!("{:?}", p.q.hidden));
+    out.config("batch", p.q.batch_size);
+    out.config("kernel_particles", p.kernel_particles);
+    out.config("value_particles", p.value_particles);
+    out.config("reward_scale", p.q.reward_scale);
+    out.config("q_lr", p.q.q_adam.lr);
+    out.config("policy_lr", p.policy_adam.lr);
+    out.config("learning_starts", p.q.learning_starts);
+    out.config("target_update", format!("{:?}", p.q.target_update));
+}
+
+// ---------------------------------------------------------------- swimmer
+
+fn swimmer(ctx: &RunCtx) -> Result<Outcome> {
+    let steps = ctx.profile.pick(10_000usize, 500_000);
+    let mut params = SqlParams::code();
+    // The authors' code: reward_scale 100 on the swimmer.
+    params.q.reward_scale = 100.0;
+    params.q.replay_capacity = steps;
+    if ctx.profile == Profile::Quick {
+        params.q.hidden = vec![64, 64];
+        params.q.batch_size = 64;
+        params.kernel_particles = 8;
+        params.value_particles = 8;
+    }
+    let episodes = ctx.profile.pick(2usize, 10);
+    ctx.progress.set_length(ctx.seeds as u64);
+    let cells = ctx.over_seeds(|seed, rng| {
+        let mut cfg = RunConfig::new("Swimmer2d-v0", steps, seed);
+        cfg.eval.episodes = episodes;
+        cfg.dir = Some(ctx.cell_dir("", seed)?);
+        cfg.checkpoint_every = ctx.profile.pick(5000, 50_000);
+        cfg.resume = true;
+        let (_, report) = run_sql(&params, &cfg, rng)?;
+        ctx.progress.inc(1);
+        // Forward progress: the torso's centre of mass along x over the episode
+        // (the state holds each link's [x, y, angle, vx, vy, w], torso first).
+        Ok(curve_cell(&report, |e| e.final_state[0] - e.start_state[0]))
+    })?;
+    let mut table = Table::new(&["seed", "episode", "return", "forward_progress"]);
+    for (seed, c) in cells.iter().enumerate() {
+        for (k, (r, p)) in c.final_episodes.iter().enumerate() {
+            table.push(vec![seed as f64, k as f64, *r, *p]);
+        }
+    }
+    let progress: Vec<f64> = cells
+        .iter()
+        .map(|c| {
+            c.final_episodes.iter().map(|e| e.1).sum::<f64>() / c.final_episodes.len().max(1) as f64
+        })
+        .collect();
+    let forward =
+        progress.iter().filter(|p| **p > 0.0).count() as f64 / progress.len().max(1) as f64;
+    let mut out = Outcome {
+        table,
+        ..Default::default()
+    };
+    out.metrics.push(Metric::over_seeds(
+        "forward_progress",
+        &progress,
+        "torso displacement along x per 1000-step evaluation episode (stochastic sampler), mean over seeds",
+    ));
+    out.metrics.push(
+        Metric::new(
+            "share_forward",
+            forward,
+            "share of seeds whose mean evaluation progress is positive",
+        )
+        .paper(1.0),
+    );
+    out.metrics.push(Metric::over_seeds(
+        "final_return",
+        &cells.iter().map(|c| c.final_return).collect::<Vec<_>>(),
+        "mean evaluation return per episode, mean over seeds",
+    ));
+    describe(&mut out, &params, steps);
+    out.notes.push(format!(
+        "Preset: SqlParams::code() with the code's swimmer reward scale 100{}. Forward progress is the torso's \
+         centre-of-mass displacement along x over an evaluation episode (1000 steps, stochastic sampler, {episodes} episodes per seed). \
+         The paper's swimmer has a finish-line bonus; Swimmer2d-v0 is the dense MuJoCo-style reward.",
+        if ctx.profile == Profile::Quick {
+            format!("; quick profile: {steps} steps (10 episodes), hidden 2 x 64, batch 64, K = 8, M = 8")
+        } else {
+            String::new()
+        }
+    ));
+    Ok(out)
+}
+
+// ---------------------------------------------------------------- bench
+
+/// `cargo xtask bench sql`: gradient updates per second of soft Q-learning on
+/// multigoal at batch 128 and K = 32 (16 fixed, 16 updated), the paper's
+/// multigoal network (2 x 100) and the code's M = 16 value particles, on
+/// minibatches from a buffer of 5000 random-action transitions; DDPG's updates
+/// on the same batches beside it. One JSON line each.
+pub fn bench() -> Result<()> {
+    use rand::Rng;
+    use stein_envs::tasks::multigoal::{reward, transition};
+    let mut p = SqlParams::paper().multigoal();
+    p.q.batch_size = 128;
+    p.kernel_particles = 32;
+    p.value_particles = 16;
+    let mut rng = crate::sweep::seeded_rng("bench-sql", 0);
+    let mut buffer = stein_nn::ReplayBuffer::new(2, 2, 5000).map_err(|e| sql_err(e.into()))?;
+    for _ in 0..5000 {
+        let s = [rng.random_range(-6.0..6.0), rng.random_range(-6.0..6.0)];
+        let a = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+        let s2 = transition(s, a);
+        let done = goal_at(s2).is_some();
+        let f = |v: [f64; 2]| [v[0] as f32, v[1] as f32];
+        buffer
+            .push(&f(s), &f(a), reward(s, a) as f32, &f(s2), done)
+            .map_err(|e| sql_err(e.into()))?;
+    }
+    let valid = p.check().map_err(sql_err)?;
+    let mut sql = Sql::new(2, 2, &valid, &mut rng, &Device::Cpu).map_err(sql_err)?;
+    let ddpg_valid = DdpgParams::sharing(&p).check().map_err(sql_err)?;
+    let mut ddpg = Ddpg::new(2, 2, &ddpg_valid, &mut rng, &Device::Cpu).map_err(sql_err)?;
+    let batches: Vec<stein_nn::ReplaySample> = (0..50)
+        .map(|_| buffer.sample(128, &mut rng))
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|e| sql_err(e.into()))?;
+    let time = |f: &mut dyn FnMut(&stein_nn::ReplaySample) -> Result<()>| -> Result<(f64, usize)> {
+        for b in batches.iter().take(5) {
+            f(b)?;
+        }
+        let start = std::time::Instant::now();
+        let mut n = 0usize;
+        while n < 20 || (n < 2000 && start.elapsed().as_secs_f64() < 3.0) {
+            f(&batches[n % batches.len()])?;
+            n += 1;
+        }
+        Ok((n as f64 / start.elapsed().as_secs_f64(), n))
+    };
+    let mut srng = rng.clone();
+    let (sql_ups, sql_n) = time(&mut |b| {
+        sql.update(b, &mut srng).map_err(sql_err)?;
+        Ok(())
+    })?;
+    let (ddpg_ups, ddpg_n) = time(&mut |b| {
+        ddpg.update(b, &mut rng).map_err(sql_err)?;
+        Ok(())
+    })?;
+    for (name, ups, n) in [
+        ("sql_update", sql_ups, sql_n),
+        ("ddpg_update", ddpg_ups, ddpg_n),
+    ] {
+        let line = serde_json::json!({
+            "bench": name,
+            "env": "MultiGoal-v0",
+            "batch": 128,
+            "kernel_particles": if name == "sql_update" { 32 } else { 0 },
+            "value_particles": if name == "sql_update" { 16 } else { 0 },
+            "hidden": p.q.hidden,
+            "updates_per_s": (ups * 10.0).round() / 10.0,
+            "ms_per_update": (1e4 / ups).round() / 10.0,
+            "updates_timed": n,
+            "threads_candle": 1,
+        });
+        println!("{line}");
+    }
+    Ok(())
+}
