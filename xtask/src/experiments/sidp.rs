@@ -216,7 +216,7 @@ fn episodic_cell(task: &Task, method: &str, seed: u64, s: &EpisodicScale) -> Res
 fn episodic(ctx: &RunCtx) -> Result<Outcome> {
     let scale = ctx.profile.pick(
         EpisodicScale {
-            steps: 12_288,
+            steps: 24_576,
             hidden: vec![64, 64],
             ppo_steps: 1024,
             ppo_lr: 3e-4,
