@@ -499,7 +499,7 @@ fn maze_cell(seed: u64, rng: &mut rand_chacha::ChaCha8Rng, s: &MazeScale) -> Res
         p.num_envs = s.envs;
         p.num_steps = stein_envs::tasks::maze::MAZE_HORIZON;
         p.sampling = Sampling::FreshEpisodes;
-        p.alpha = stein_ops::Schedule::Constant(1.0);
+        p.alpha = stein_ops::Schedule::Constant(10.0);
         p.policy_adam = AdamParams::with_lr(3e-3);
         p.critic_adam = AdamParams::with_lr(3e-3);
         p.agent.actor_hidden = vec![32, 32];
@@ -653,7 +653,7 @@ fn maze(ctx: &RunCtx) -> Result<Outcome> {
     out.config("js_density_batch", scale.js_batch);
     out.config("seeds", seeds);
     out.notes.push(format!(
-        "{} particles, A2C (GAE 0.95) over {} fresh 100-step episodes each per iteration, {} iterations, alpha 1, Adam 3e-3, \
+        "{} particles, A2C (GAE 0.95) over {} fresh 100-step episodes each per iteration, {} iterations, alpha 10 (the paper's), Adam 3e-3, \
          32-32 tanh, initial log-std -1; all particles of a seed start from one shared initial policy (plus a 1e-3 jitter). SVPG-JS: T 0.5, \
          omega annealed linearly from 1 to 0 over 100 iterations (0.5 at the end of the quick profile's 50), {} density-network steps of {} pairs per particle per iteration. Routes are counted from route_of (the last corridor \
          a path is in); a path in neither corridor counts as none.",
