@@ -21,5 +21,5 @@ pub use stein_nn as nn;
 pub use stein_ops as ops;
 pub use stein_pg as pg;
 pub use stein_sidp as sidp;
-pub use stein_svpg as svpg;
 pub use stein_sql as sql;
+pub use stein_svpg as svpg;

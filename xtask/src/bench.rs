@@ -179,10 +179,10 @@ fn pg() -> Result<()> {
         p.run.num_particles = particles;
         let p = p
             .check()
-            .map_err(|e| crate::error::XtaskError::Usage(format!("stein-pg: {e}")))?;
+            .map_err(|e| crate::error::XtaskError::Library(format!("stein-pg: {e}")))?;
         let steps = 50_000 * particles.min(4);
         let r = stein_pg::train_a2c("CartPole-v1", &p, 0, steps, None)
-            .map_err(|e| crate::error::XtaskError::Usage(format!("stein-pg: {e}")))?;
+            .map_err(|e| crate::error::XtaskError::Library(format!("stein-pg: {e}")))?;
         let line = json!({
             "bench": "a2c_cartpole",
             "particles": particles,

@@ -9,8 +9,8 @@
 pub mod bayes;
 pub mod pg;
 pub mod selftest;
-pub mod sql;
 pub mod sidp;
+pub mod sql;
 pub mod svgd;
 pub mod svpg;
 
@@ -37,9 +37,9 @@ pub fn registry() -> Vec<Experiment> {
     all.extend(svgd::experiments());
     all.extend(bayes::experiments());
     all.extend(pg::experiments());
+    all.extend(svpg::experiments());
     all.extend(sql::experiments());
     all.extend(sidp::experiments());
-    all.extend(svpg::experiments());
     if selftest::enabled() {
         all.extend(selftest::experiments());
     }
