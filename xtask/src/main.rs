@@ -81,6 +81,16 @@ enum Command {
         /// Benchmark name (e.g. `svgd`).
         name: Option<String>,
     },
+    /// Writes the guide's results page from a finished report: DIR/report.md
+    /// as TO, its plots copied beside it (docs/results/NAME/*.png).
+    ResultsPage {
+        /// The sweep's output folder (holding report.md).
+        #[arg(long, default_value = "results")]
+        from: PathBuf,
+        /// The page to write.
+        #[arg(long, default_value = "docs/results.md")]
+        to: PathBuf,
+    },
 }
 
 fn list() {
@@ -516,6 +526,7 @@ fn main() -> ExitCode {
         }),
         Command::Merge { dirs, out, strict } => merge(dirs, out, *strict),
         Command::Bench { name } => bench::run(name.as_deref()),
+        Command::ResultsPage { from, to } => report::results_page(from, to),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
