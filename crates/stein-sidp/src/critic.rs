@@ -12,7 +12,7 @@
 use candle_core::{Device, Tensor, D};
 use rand::seq::SliceRandom;
 use rand::Rng;
-use stein_nn::{clip_grad_norm_rows, Activation, Adam, Ensemble, Init, MlpSpec};
+use stein_nn::{clip_grad_norm_rows, Adam, Ensemble, MlpSpec};
 use stein_pg::{gae, Rollout};
 
 use crate::episodes::{obs_tensor, time_major};
@@ -38,14 +38,8 @@ impl ValueHead {
         dev: &Device,
     ) -> Result<Self> {
         params.check()?;
-        let spec = MlpSpec::new(obs_dim, &params.hidden, 1)
-            .activation(Activation::Tanh)
-            .init(
-                Init::Orthogonal {
-                    gain: std::f64::consts::SQRT_2,
-                },
-                Init::Orthogonal { gain: 1.0 },
-            );
+        // MlpSpec's defaults: tanh, orthogonal init with gain sqrt 2, 1 at the output.
+        let spec = MlpSpec::new(obs_dim, &params.hidden, 1);
         let net = Ensemble::new(spec, n, rng, dev)?;
         let opt = Adam::new(net.var(), params.adam.check()?)?;
         Ok(Self {

@@ -20,7 +20,7 @@
 
 use candle_core::{Device, Tensor, D};
 use rand::Rng;
-use stein_nn::{Activation, Adam, Ensemble, Init, MlpSpec, RunningMeanStd, Trajectory};
+use stein_nn::{Adam, Ensemble, MlpSpec, RunningMeanStd, Trajectory};
 
 use crate::episodes::trajectory_pairs;
 use crate::error::{Result, SidpError};
@@ -96,14 +96,8 @@ impl Discriminator {
         dev: &Device,
     ) -> Result<Self> {
         params.check()?;
-        let spec = MlpSpec::new(dim, &params.hidden, 1)
-            .activation(Activation::Tanh)
-            .init(
-                Init::Orthogonal {
-                    gain: std::f64::consts::SQRT_2,
-                },
-                Init::Orthogonal { gain: 1.0 },
-            );
+        // MlpSpec's defaults: tanh, orthogonal init with gain sqrt 2, 1 at the output.
+        let spec = MlpSpec::new(dim, &params.hidden, 1);
         let net = Ensemble::new(spec, n, rng, dev)?;
         let opt = Adam::new(net.var(), params.adam.check()?)?;
         Ok(Self {
