@@ -10,10 +10,12 @@
 //! driving term `K S` as well. A profile whose slope `w = -f'` is not its value
 //! (IMQ) multiplies `[S | 1]` by the values and `[X | 1]` by the slopes.
 //!
-//! With the median heuristic a first sweep stores each tile's squared distances
-//! and counts them into a histogram (`bandwidth::bucket`); the bucket holding the
-//! median's ranks is gathered and partially ordered, and the second sweep goes
-//! on from the stored distances. With a fixed bandwidth there is one sweep.
+//! With the median heuristic a first sweep stores each tile's squared distances,
+//! counts those below a band estimated from a sample of pairs and keeps those
+//! inside it; the median's ranks are selected from the kept values (or, when
+//! the band missed them, from all stored distances, so the median is exact
+//! either way), and the second sweep goes on from the stored distances. With a
+//! fixed bandwidth there is one sweep.
 //!
 //! The sweeps run over a fixed number of chunks of tile rows (the same for any
 //! number of threads, so results do not depend on it), each with its own
@@ -454,25 +456,44 @@ fn distance_band_dispatch<T: Real>(
 }
 
 /// A band `[lo, hi)` of squared distances that should hold the upper-triangle
-/// ranks `ranks` (of `total`): quantiles of a grid sample of pairs, widened by
-/// four standard errors of a sample quantile.
+/// ranks `ranks` (of `total`): quantiles of a sample of pairs, widened by four
+/// standard errors of a sample quantile.
+///
+/// The pairs are drawn uniformly and independently from all `n (n - 1) / 2`
+/// pairs (a fixed splitmix64 stream, so the same input takes the same path).
+/// All pairs among a subset of points would not do: such a sample is a
+/// U-statistic whose quantiles vary several times more than independent draws'
+/// (each point enters `g - 1` pairs), so the band missed the median on most
+/// inputs at `n = 1000` and the exact fallback ran every time.
 fn sample_band<T: Real, P: RadialProfile>(
     cx: &Ctx<'_, T, P>,
     ranks: &[usize],
     total: usize,
 ) -> (T, T) {
+    const PAIRS: usize = 8192;
     let (n, d) = (cx.n, cx.d);
-    let g = n.min(128);
-    let at = |a: usize| &cx.xp[(a * n / g) * d..][..d];
-    let mut sample = Vec::with_capacity(g * g / 2);
-    for a in 0..g {
-        for b in a + 1..g {
-            let r2 = at(a)
-                .iter()
-                .zip(at(b))
-                .fold(T::zero(), |acc, (&p, &q)| acc + (p - q) * (p - q));
-            sample.push(r2);
+    let row = |a: usize| &cx.xp[a * d..(a + 1) * d];
+    let mut state = 0x9E37_79B9_7F4A_7C15u64 ^ n as u64;
+    let mut next = || {
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    };
+    // Unbiased enough for n << 2^32: the high bits of a 64-bit draw times n.
+    let mut index = || ((next() >> 32) * n as u64 >> 32) as usize;
+    let mut sample = Vec::with_capacity(PAIRS);
+    while n >= 2 && sample.len() < PAIRS.min(total) {
+        let (a, b) = (index(), index());
+        if a == b {
+            continue;
         }
+        let r2 = row(a)
+            .iter()
+            .zip(row(b))
+            .fold(T::zero(), |acc, (&p, &q)| acc + (p - q) * (p - q));
+        sample.push(r2);
     }
     let (m, kmin, kmax) = (sample.len(), ranks.iter().min(), ranks.iter().max());
     let (Some(&kmin), Some(&kmax)) = (kmin, kmax) else {
@@ -797,6 +818,42 @@ mod tests {
             }
             check(&Rbf::new(Bandwidth::Fixed(2.5)).unwrap(), n, d);
             check(&fixed, n, d);
+        }
+    }
+
+    /// The median stays exact when the sampled band cannot hold it. Two
+    /// clusters of 150 identical points each make 49.8% of the pairs 0 and the
+    /// rest 2.25, so the band estimated from a sample is `[0, 2.25)`, which
+    /// misses the median (2.25) and the ranks are selected from every stored
+    /// distance instead; with distinct points the band is used.
+    #[test]
+    fn median_is_exact_with_and_without_the_sampled_band() {
+        let (n, d) = (300, 2);
+        let distinct = points(n, d, 11);
+        let clusters: Vec<f64> = (0..n)
+            .flat_map(|i| [if i < n / 2 { 0.5 } else { -1.0 }, 0.5])
+            .collect();
+        let kernel = Rbf::new(crate::Bandwidth::Median(crate::MedianHeuristic {
+            pairs: crate::MedianPairs::OffDiagonal,
+            ..Default::default()
+        }))
+        .unwrap();
+        for x in [distinct, clusters] {
+            let mut upper = Vec::new();
+            for i in 0..n {
+                for j in i + 1..n {
+                    let r2: f64 = (0..d).map(|a| (x[i * d + a] - x[j * d + a]).powi(2)).sum();
+                    upper.push(r2);
+                }
+            }
+            upper.sort_by(f64::total_cmp);
+            // The off-diagonal entries hold each pair twice, so their median is
+            // the middle of the upper triangle's.
+            let m = upper.len();
+            let med = 0.5 * (upper[m / 2 - 1] + upper[m / 2]);
+            let want = med / ((n + 1) as f64).ln();
+            let got = self_sums(&kernel, &x, d, None, false).unwrap();
+            assert!((got.h - want).abs() <= 1e-12 * want, "{} vs {want}", got.h);
         }
     }
 }
