@@ -482,7 +482,7 @@ fn sample_band<T: Real, P: RadialProfile>(
         z ^ (z >> 31)
     };
     // Unbiased enough for n << 2^32: the high bits of a 64-bit draw times n.
-    let mut index = || ((next() >> 32) * n as u64 >> 32) as usize;
+    let mut index = || (((next() >> 32) * n as u64) >> 32) as usize;
     let mut sample = Vec::with_capacity(PAIRS);
     while n >= 2 && sample.len() < PAIRS.min(total) {
         let (a, b) = (index(), index());
