@@ -471,6 +471,32 @@ fn merge(dirs: &[PathBuf], out: &Path, strict: bool) -> Result<()> {
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
+extern "C" {
+    /// mimalloc's run-time option setter (part of the C library every build of
+    /// `libmimalloc-sys` links; its Rust binding needs the `extended` feature).
+    fn mi_option_set(option: std::ffi::c_int, value: std::ffi::c_long);
+}
+
+/// `mi_option_purge_delay` in mimalloc v3's `mimalloc.h` (the version that
+/// `libmimalloc-sys` builds by default).
+const MI_OPTION_PURGE_DELAY: std::ffi::c_int = 15;
+
+/// By default mimalloc still hands memory it has kept back to the OS after a
+/// delay (1 s, 10 s for arenas), and the next allocation page-faults it in again,
+/// zeroing every page. An SVPG iteration at the paper's scale (16 agents x 10,000
+/// samples) frees and reallocates tensors of tens of MiB many times a second:
+/// perf showed 44% of its time in the kernel's `clear_page`, and 11.7 s per
+/// iteration fell to 4.8 s with purging off (`cargo xtask bench svpg`, both on
+/// cores shared with other work). Memory
+/// stays at the run's peak instead. `MIMALLOC_PURGE_DELAY` set in the
+/// environment wins, so the default can still be restored.
+fn configure_allocator() {
+    if std::env::var_os("MIMALLOC_PURGE_DELAY").is_none() {
+        // SAFETY: a plain setter of an integer option, valid at any time.
+        unsafe { mi_option_set(MI_OPTION_PURGE_DELAY, -1) };
+    }
+}
+
 /// Threads: the global rayon pool (which the kernels and environments use for
 /// work big enough to split) gets `STEINRL_THREADS` threads (default: every
 /// core), while candle's matmuls run on `STEINRL_CANDLE_THREADS` (default: one). candle reads
@@ -496,6 +522,7 @@ fn configure_threads() {
 }
 
 fn main() -> ExitCode {
+    configure_allocator();
     configure_threads();
     let cli = Cli::parse();
     let result = match &cli.command {
