@@ -471,6 +471,11 @@ fn sample_band<T: Real, P: RadialProfile>(
     total: usize,
 ) -> (T, T) {
     const PAIRS: usize = 8192;
+    // With few pairs a sample costs about as much as keeping them all: the band
+    // is then every distance and the ranks are selected among all of them.
+    if total <= 8 * PAIRS {
+        return (T::zero(), T::from_f64(f64::INFINITY));
+    }
     let (n, d) = (cx.n, cx.d);
     let row = |a: usize| &cx.xp[a * d..(a + 1) * d];
     let mut state = 0x9E37_79B9_7F4A_7C15u64 ^ n as u64;
@@ -484,7 +489,7 @@ fn sample_band<T: Real, P: RadialProfile>(
     // Unbiased enough for n << 2^32: the high bits of a 64-bit draw times n.
     let mut index = || (((next() >> 32) * n as u64) >> 32) as usize;
     let mut sample = Vec::with_capacity(PAIRS);
-    while n >= 2 && sample.len() < PAIRS.min(total) {
+    while sample.len() < PAIRS {
         let (a, b) = (index(), index());
         if a == b {
             continue;
@@ -822,13 +827,15 @@ mod tests {
     }
 
     /// The median stays exact when the sampled band cannot hold it. Two
-    /// clusters of 150 identical points each make 49.8% of the pairs 0 and the
+    /// clusters of 200 identical points each make 49.9% of the pairs 0 and the
     /// rest 2.25, so the band estimated from a sample is `[0, 2.25)`, which
     /// misses the median (2.25) and the ranks are selected from every stored
-    /// distance instead; with distinct points the band is used.
+    /// distance instead; with distinct points the band is used. (With fewer
+    /// than about 360 points there is no sample: every distance is kept, and
+    /// `check` above covers that.)
     #[test]
     fn median_is_exact_with_and_without_the_sampled_band() {
-        let (n, d) = (300, 2);
+        let (n, d) = (400, 2);
         let distinct = points(n, d, 11);
         let clusters: Vec<f64> = (0..n)
             .flat_map(|i| [if i < n / 2 { 0.5 } else { -1.0 }, 0.5])
