@@ -309,6 +309,9 @@ fn follow(env: &mut TwoRouteMaze, waypoints: &[[f64; 2]]) -> (usize, f64, Vec<[f
 
 #[test]
 fn maze_both_routes_reach_the_goal_and_are_identified() {
+    let dist =
+        |p: [f64; 2]| ((p[0] - maze::GOAL[0]).powi(2) + (p[1] - maze::GOAL[1]).powi(2)).sqrt();
+    let mut steps_of = Vec::new();
     for (route, y) in [(Route::Upper, 3.0), (Route::Lower, -3.0)] {
         for reward in [MazeReward::Sparse, MazeReward::Dense] {
             let mut env = TwoRouteMaze::new(reward);
@@ -318,15 +321,23 @@ fn maze_both_routes_reach_the_goal_and_are_identified() {
             assert!(steps <= 60, "{route:?}: {steps} steps");
             assert_eq!(env.route(), route);
             assert_eq!(maze::route_of(&path), route);
-            let d0 = ((start[0] - 9.0f64).powi(2) + start[1].powi(2)).sqrt();
-            let d1 = ((env.position()[0] - 9.0f64).powi(2) + env.position()[1].powi(2)).sqrt();
+            assert_eq!(maze::route_past_block(&path), route);
+            assert_eq!(maze::goal_route(&path), route);
             let expect = match reward {
                 MazeReward::Sparse => 1.0,
-                MazeReward::Dense => 1.0 + d0 - d1,
+                MazeReward::Dense => 1.0 + dist(start) - dist(env.position()),
             };
             assert!((ret - expect).abs() < 1e-9, "{ret} vs {expect}");
+            steps_of.push((route, steps));
         }
     }
+    // The start and goal sit below the block's middle: the same waypoint
+    // follower needs fewer steps round the lower corner than the upper.
+    let steps = |r: Route| steps_of.iter().find(|s| s.0 == r).unwrap().1;
+    assert!(
+        steps(Route::Lower) + 5 <= steps(Route::Upper),
+        "{steps_of:?}"
+    );
     // A trajectory that never goes round the block has no route; one that
     // tries the top, turns back and goes below counts as the lower route.
     assert_eq!(
@@ -337,11 +348,31 @@ fn maze_both_routes_reach_the_goal_and_are_identified() {
         maze::route_of(&[[3.5, 3.0], [2.0, 0.0], [4.0, -3.0], [8.0, 0.0]]),
         Route::Lower
     );
+    // Past the block: the side of the crossing of its far face; a path that
+    // enters the upper corridor and turns back took no route, and one that
+    // got past and wandered off (not at the goal) has no route to the goal.
+    let turned_back = [[2.0, 0.0], [3.5, 3.0], [6.9, 3.0], [3.5, 3.0], [2.0, 0.0]];
+    assert_eq!(maze::route_of(&turned_back), Route::Upper);
+    assert_eq!(maze::route_past_block(&turned_back), Route::None);
+    let wandered = [
+        [2.0, 0.0],
+        [4.0, -3.0],
+        [6.9, -3.0],
+        [7.1, -3.0],
+        [9.9, -3.9],
+    ];
+    assert_eq!(maze::route_past_block(&wandered), Route::Lower);
+    assert_eq!(maze::goal_route(&wandered), Route::None);
+    let upper = [[2.0, 0.0], [4.0, 2.5], [7.0, 2.0], [7.2, 1.8], [9.0, -1.0]];
+    assert_eq!(maze::route_past_block(&upper), Route::Upper);
+    assert_eq!(maze::goal_route(&upper), Route::Upper);
+    assert_eq!(maze::route_past_block(&[]), Route::None);
     // Straight at the wall: blocked, never reaches the goal.
     let mut env = TwoRouteMaze::default();
     env.reset(Some(1)).unwrap();
-    let (steps, ret, _) = follow(&mut env, &[maze::GOAL]);
+    let (steps, ret, path) = follow(&mut env, &[maze::GOAL]);
     assert_eq!(steps, usize::MAX);
     assert_eq!(ret, 0.0);
     assert_eq!(env.route(), Route::None);
+    assert_eq!(maze::route_past_block(&path), Route::None);
 }

@@ -42,6 +42,13 @@
 //! omega n explore / rowsum(K)`, which is exactly this update (`rowsum(K)_i = 1
 //! + sum_{j != i} k_ij`), with no change to stein-svpg.
 //!
+//! With [`JsParams::max_explore_norm`](crate::JsParams) set, each particle's
+//! explore gradient is clipped to that norm before the weighting, as SVPG
+//! clips each particle's policy gradient to its `max_grad_norm`: unclipped,
+//! the standardised auxiliary advantages give explore norms far above any
+//! clipped exploit row, and those spikes fill Adam's second moments and slow
+//! the exploit phase that follows.
+//!
 //! SVPG asks for the terms once per minibatch with the same rollout; the
 //! kernel, the density networks and the auxiliary advantages are estimated
 //! once per rollout (recognised by a fingerprint of its observations and
@@ -53,8 +60,8 @@ use rand_chacha::ChaCha8Rng;
 use stein_envs::Space;
 use stein_kernels::{js_from_discriminator, JsKernel};
 use stein_nn::{
-    Activation, Adam, Categorical, Checkpoint, DiagGaussian, Ensemble, Init, MlpSpec,
-    RunningMeanStd,
+    clip_grad_norm_rows, Activation, Adam, Categorical, Checkpoint, DiagGaussian, Ensemble, Init,
+    MlpSpec, RunningMeanStd,
 };
 use stein_pg::{normalize_rows, ActionKind, Agent, AgentSpec, Rollout};
 use stein_svpg::{Repulsion, RepulsionInput, RepulsionTerms};
@@ -449,7 +456,10 @@ impl JsRepulsion {
             (Some(c), Some(l)) => (c, l),
             _ => return Err(SidpError::NoEstimate),
         };
-        let explore = self.explore(theta, cache)?;
+        let mut explore = self.explore(theta, cache)?;
+        if let Some(mx) = self.params.get().max_explore_norm {
+            explore = clip_grad_norm_rows(&[&explore], mx)?.0.remove(0);
+        }
         let omega = last.omega;
         let mut scaled = vec![0.0f32; n * n];
         let mut row_scale = vec![0.0f32; n];

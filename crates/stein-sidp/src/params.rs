@@ -367,6 +367,10 @@ pub struct JsParams {
     /// The explore/exploit weight: update `[omega explore + (1 - omega) exploit]
     /// / (1 + sum_j k_ij)`.
     pub omega: OmegaSchedule,
+    /// If set, each particle's explore gradient is clipped to this norm
+    /// (`stein_nn::clip_grad_norm_rows`), as SVPG clips each particle's policy
+    /// gradient to its `max_grad_norm` (not in the paper; None: unclipped).
+    pub max_explore_norm: Option<f64>,
 }
 
 impl Default for JsParams {
@@ -388,6 +392,7 @@ impl Default for JsParams {
                 ..CriticParams::default()
             },
             omega: OmegaSchedule::Linear { iterations: 100 },
+            max_explore_norm: None,
         }
     }
 }
@@ -405,6 +410,9 @@ impl JsParams {
         }
         self.aux_critic.check()?;
         self.omega.check()?;
+        if let Some(m) = self.max_explore_norm {
+            positive("max_explore_norm", m)?;
+        }
         Ok(ValidJsParams(self.clone()))
     }
 }

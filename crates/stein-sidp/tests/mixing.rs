@@ -206,3 +206,57 @@ fn svpg_runs_with_the_js_kernel() -> stein_sidp::Result<()> {
     assert!(fresh.terms(&input).is_err());
     Ok(())
 }
+
+#[test]
+fn explore_gradient_is_clipped_per_particle_to_max_explore_norm() -> stein_sidp::Result<()> {
+    let spec = stein_pg::AgentSpec {
+        actor_hidden: vec![16],
+        critic_hidden: vec![16],
+        ..Default::default()
+    };
+    let n = 3;
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let venv = VecEnv::make("TwoRouteMazeDense-v0", n)?;
+    let (d, space) = (venv.obs_dim(), venv.action_space().clone());
+    let agent = Agent::new(&spec, d, &space, n, &mut rng, &Device::Cpu)?;
+    let mut col = Collector::from_vec_env(venv, n, 1, 0, &Device::Cpu)?;
+    let r = col.collect(&agent, 40, &mut rng)?;
+    let theta = agent.actor.params().detach();
+    let input = RepulsionInput {
+        policy_params: &theta,
+        rollout: Some(&r),
+    };
+    // omega = 1: the repulsion row is explore_i * n / rowsum_i.
+    let terms = |clip: Option<f64>| -> stein_sidp::Result<Vec<Vec<f32>>> {
+        let js = JsParams {
+            steps: 2,
+            batch: 16,
+            omega: OmegaSchedule::Constant(1.0),
+            max_explore_norm: clip,
+            ..Default::default()
+        }
+        .check()?;
+        let mut rep = JsRepulsion::new(&js, &spec, d, &space, n, 11)?;
+        Ok(rep.terms(&input)?.repulsion.to_vec2::<f32>()?)
+    };
+    let free = terms(None)?;
+    let mx = 1e-4;
+    let clipped = terms(Some(mx))?;
+    let norm = |v: &[f32]| v.iter().map(|x| (*x as f64).powi(2)).sum::<f64>().sqrt();
+    for (f, c) in free.iter().zip(&clipped) {
+        let (nf, nc) = (norm(f), norm(c));
+        assert!(nf > n as f64 * mx, "unclipped norm {nf} too small to test");
+        // rowsum >= 1, so the clipped row is at most n * mx long ...
+        assert!(nc <= n as f64 * mx * 1.001, "{nc}");
+        // ... and points the same way as the unclipped one.
+        let dot: f64 = f.iter().zip(c).map(|(a, b)| *a as f64 * *b as f64).sum();
+        assert!(dot / (nf * nc) > 0.999, "cosine {}", dot / (nf * nc));
+    }
+    assert!(JsParams {
+        max_explore_norm: Some(0.0),
+        ..Default::default()
+    }
+    .check()
+    .is_err());
+    Ok(())
+}

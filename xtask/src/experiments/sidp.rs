@@ -12,14 +12,18 @@
 //!   return (the deterministic policy on the dense env, 5 episodes), mean over
 //!   seeds. Learning curves `curves_{task}.png`.
 //! * `sidp-maze`: Independent, SVPG-RBF and SVPG-JS particles (one
-//!   `stein_svpg::Svpg`, three kernels) on the two-route maze
-//!   (`TwoRouteMazeDense-v0`: the sparse goal plus potential shaping that
-//!   favours neither route). Metric `{method}_routes`, `method` in
-//!   `independent`, `svpg_rbf`, `svpg_js`: the number of distinct routes
-//!   (upper, lower; a path that enters neither corridor counts as none) taken
-//!   by the particles' final deterministic policies, mean over seeds (at least
-//!   5). Plot `maze_paths.png`: every particle's path, one panel per method and
-//!   seed.
+//!   `stein_svpg::Svpg` over PPO, the SIDP paper's base algorithm; three
+//!   kernels) on the two-route maze (`TwoRouteMazeDense-v0`: the sparse goal
+//!   plus potential shaping; start and goal below the block's middle, so the
+//!   lower route is the shorter). Metric `{method}_routes`, `method` in
+//!   `independent`, `svpg_rbf`, `svpg_js`: the number of distinct routes taken
+//!   by the particles' final deterministic policies, a route being the side of
+//!   the block a path got past (`route_past_block`: upper or lower; a path
+//!   that never got past the block took none), mean over seeds (at least 5).
+//!   Also reported, without thresholds: `{method}_goal_routes` (distinct routes
+//!   among the paths that reach the goal) and `{method}_at_goal` (particles
+//!   whose path reaches it). Plot `maze_paths.png`: every particle's path, one
+//!   panel per method and seed.
 
 use super::{Experiment, Metric, Outcome, Table};
 use crate::error::{Result, XtaskError};
@@ -29,7 +33,9 @@ use candle_core::{Device, Tensor};
 use plotters::prelude::*;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
-use stein_envs::tasks::maze::{route_of, ARENA, GOAL, GOAL_RADIUS, WALLS};
+use stein_envs::tasks::maze::{
+    at_goal, goal_route, route_past_block, ARENA, GOAL, GOAL_RADIUS, WALLS,
+};
 use stein_envs::wrappers::EpisodicReward;
 use stein_envs::{registry, Action, Env, Route, VecEnv};
 use stein_nn::{Activation, AdamParams};
@@ -416,9 +422,14 @@ const MAZE_METHODS: [&str; 3] = ["independent", "svpg_rbf", "svpg_js"];
 /// One seed of the maze: per method, each particle's route and path.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct MazeCell {
-    /// `[method]`: distinct routes among the particles.
+    /// `[method]`: distinct routes past the block among the particles.
     routes: Vec<usize>,
-    /// `[method][particle]`: "upper", "lower" or "none".
+    /// `[method]`: distinct routes among the particles that reach the goal.
+    goal_routes: Vec<usize>,
+    /// `[method]`: particles whose path reaches the goal.
+    at_goal: Vec<usize>,
+    /// `[method][particle]`: "upper", "lower" or "none", with a `*` where the
+    /// path reaches the goal.
     particle_routes: Vec<Vec<String>>,
     /// `[method][particle]`: the deterministic path, `[x, y]` per step.
     paths: Vec<Vec<Vec<[f64; 2]>>>,
@@ -428,6 +439,8 @@ struct MazeScale {
     particles: usize,
     envs: usize,
     iterations: usize,
+    /// SVPG-JS's omega goes linearly from 1 to 0 over these first iterations.
+    omega_iterations: usize,
     js_steps: usize,
     js_batch: usize,
 }
@@ -438,6 +451,16 @@ fn route_name(r: Route) -> &'static str {
         Route::Lower => "lower",
         Route::None => "none",
     }
+}
+
+fn distinct(routes: impl Iterator<Item = Route>) -> usize {
+    let mut d: Vec<&str> = routes
+        .filter(|r| *r != Route::None)
+        .map(route_name)
+        .collect();
+    d.sort_unstable();
+    d.dedup();
+    d.len()
 }
 
 /// Each particle's deterministic path from the start (one episode, the same
@@ -477,9 +500,33 @@ fn maze_paths(agent: &Agent, seed: u64) -> Result<Vec<Vec<[f64; 2]>>> {
     Ok(paths)
 }
 
+/// SVPG's settings for `method`: everything but the method (and, for
+/// SVPG-JS, the repulsion) is the same for the three.
+fn maze_params(method: &str, s: &MazeScale) -> SvpgParams {
+    let mut p = SvpgParams::small();
+    p.method = if method == "independent" {
+        Method::Independent
+    } else {
+        Method::Svpg
+    };
+    p.num_particles = s.particles;
+    p.num_envs = s.envs;
+    p.num_steps = stein_envs::tasks::maze::MAZE_HORIZON;
+    p.sampling = Sampling::FreshEpisodes;
+    p.alpha = stein_ops::Schedule::Constant(10.0);
+    p.policy_adam = AdamParams::with_lr(3e-3);
+    p.critic_adam = AdamParams::with_lr(3e-3);
+    p.agent.actor_hidden = vec![32, 32];
+    p.agent.critic_hidden = vec![32, 32];
+    p.agent.log_std_init = -1.0;
+    p
+}
+
 fn maze_cell(seed: u64, rng: &mut rand_chacha::ChaCha8Rng, s: &MazeScale) -> Result<MazeCell> {
     let mut cell = MazeCell {
         routes: Vec::new(),
+        goal_routes: Vec::new(),
+        at_goal: Vec::new(),
         particle_routes: Vec::new(),
         paths: Vec::new(),
     };
@@ -488,76 +535,70 @@ fn maze_cell(seed: u64, rng: &mut rand_chacha::ChaCha8Rng, s: &MazeScale) -> Res
     // bias, and only an interaction can spread them over the routes.
     let init_seed: u64 = rng.random();
     let jitter_seed: u64 = rng.random();
-    for method in MAZE_METHODS {
-        let mut p = SvpgParams::small();
-        p.method = if method == "independent" {
-            Method::Independent
-        } else {
-            Method::Svpg
-        };
-        p.num_particles = s.particles;
-        p.num_envs = s.envs;
-        p.num_steps = stein_envs::tasks::maze::MAZE_HORIZON;
-        p.sampling = Sampling::FreshEpisodes;
-        p.alpha = stein_ops::Schedule::Constant(10.0);
-        p.policy_adam = AdamParams::with_lr(3e-3);
-        p.critic_adam = AdamParams::with_lr(3e-3);
-        p.agent.actor_hidden = vec![32, 32];
-        p.agent.critic_hidden = vec![32, 32];
-        p.agent.actor_output_gain = 1.0;
-        p.agent.log_std_init = -1.0;
-        let params = p.check().map_err(err("stein-svpg"))?;
-        let a2c = stein_pg::A2cParams {
-            gae_lambda: 0.95,
-            normalize_advantage: true,
-            ..Default::default()
-        }
+    // The estimator of all three: PPO (the SIDP paper's base algorithm) with
+    // stein-pg's defaults (CleanRL's: 4 epochs of 4 minibatches, clip 0.2,
+    // GAE 0.95, entropy 0.01, advantages standardised).
+    let ppo = stein_pg::PpoParams::default()
         .check()
         .map_err(err("stein-pg"))?;
-        let agent = match method {
-            "svpg_js" => {
-                let js = JsParams {
-                    steps: s.js_steps,
-                    batch: s.js_batch,
-                    omega: OmegaSchedule::Linear { iterations: 100 },
-                    ..Default::default()
-                }
-                .check()
-                .map_err(err("stein-sidp"))?;
-                let rep = JsRepulsion::new(
-                    &js,
-                    &p.agent,
-                    2,
-                    &stein_envs::Space::uniform_box(2, -1.0, 1.0),
-                    s.particles,
-                    seed,
-                )
-                .map_err(err("stein-sidp"))?;
-                let mut svpg = Svpg::with_repulsion(MAZE, &params, a2c, rep, seed)
-                    .map_err(err("stein-svpg"))?;
-                shared_init(svpg.agent(), init_seed, jitter_seed)?;
-                svpg.run(s.iterations, None).map_err(err("stein-svpg"))?;
-                svpg.agent().clone()
+    for method in MAZE_METHODS {
+        let p = maze_params(method, s);
+        let params = p.check().map_err(err("stein-svpg"))?;
+        let agent = if method == "svpg_js" {
+            let js = JsParams {
+                steps: s.js_steps,
+                batch: s.js_batch,
+                omega: OmegaSchedule::Linear {
+                    iterations: s.omega_iterations,
+                },
+                // Clipped as every particle's policy gradient is.
+                max_explore_norm: p.max_grad_norm,
+                ..Default::default()
             }
-            _ => {
-                let mut svpg = Svpg::new(MAZE, &params, a2c, seed).map_err(err("stein-svpg"))?;
-                shared_init(svpg.agent(), init_seed, jitter_seed)?;
-                svpg.run(s.iterations, None).map_err(err("stein-svpg"))?;
-                svpg.agent().clone()
-            }
+            .check()
+            .map_err(err("stein-sidp"))?;
+            let rep = JsRepulsion::new(
+                &js,
+                &p.agent,
+                2,
+                &stein_envs::Space::uniform_box(2, -1.0, 1.0),
+                s.particles,
+                seed,
+            )
+            .map_err(err("stein-sidp"))?;
+            let mut svpg = Svpg::with_repulsion(MAZE, &params, ppo.clone(), rep, seed)
+                .map_err(err("stein-svpg"))?;
+            shared_init(svpg.agent(), init_seed, jitter_seed)?;
+            svpg.run(s.iterations, None).map_err(err("stein-svpg"))?;
+            svpg.agent().clone()
+        } else {
+            let mut svpg =
+                Svpg::new(MAZE, &params, ppo.clone(), seed).map_err(err("stein-svpg"))?;
+            shared_init(svpg.agent(), init_seed, jitter_seed)?;
+            svpg.run(s.iterations, None).map_err(err("stein-svpg"))?;
+            svpg.agent().clone()
         };
         let paths = maze_paths(&agent, 7_000 + seed)?;
-        let routes: Vec<Route> = paths.iter().map(|p| route_of(p)).collect();
-        let mut distinct: Vec<Route> = routes
-            .iter()
-            .copied()
-            .filter(|r| *r != Route::None)
-            .collect();
-        distinct.sort_by_key(|r| route_name(*r));
-        distinct.dedup();
-        cell.routes.push(distinct.len());
-        cell.particle_routes
-            .push(routes.iter().map(|r| route_name(*r).to_string()).collect());
+        let past: Vec<Route> = paths.iter().map(|q| route_past_block(q)).collect();
+        let goal: Vec<Route> = paths.iter().map(|q| goal_route(q)).collect();
+        cell.routes.push(distinct(past.iter().copied()));
+        cell.goal_routes.push(distinct(goal.iter().copied()));
+        cell.at_goal.push(
+            paths
+                .iter()
+                .filter(|q| q.last().is_some_and(|&e| at_goal(e)))
+                .count(),
+        );
+        cell.particle_routes.push(
+            paths
+                .iter()
+                .zip(&past)
+                .map(|(q, r)| {
+                    let arrived = q.last().is_some_and(|&e| at_goal(e));
+                    format!("{}{}", route_name(*r), if arrived { "*" } else { "" })
+                })
+                .collect(),
+        );
         cell.paths.push(paths);
     }
     Ok(cell)
@@ -585,11 +626,14 @@ fn shared_init(agent: &Agent, init_seed: u64, jitter_seed: u64) -> Result<()> {
 }
 
 fn maze(ctx: &RunCtx) -> Result<Outcome> {
+    // SVPG-JS anneals omega over the first 3/8 of the run and exploits for the
+    // rest, so each particle settles on the route its exploration found.
     let scale = ctx.profile.pick(
         MazeScale {
             particles: 6,
             envs: 2,
-            iterations: 50,
+            iterations: 80,
+            omega_iterations: 30,
             js_steps: 3,
             js_batch: 64,
         },
@@ -597,6 +641,7 @@ fn maze(ctx: &RunCtx) -> Result<Outcome> {
             particles: 8,
             envs: 10,
             iterations: 300,
+            omega_iterations: 112,
             js_steps: 20,
             js_batch: 256,
         },
@@ -610,21 +655,34 @@ fn maze(ctx: &RunCtx) -> Result<Outcome> {
     })?;
     let mut out = Outcome::default();
     let mut header = vec!["seed".to_string()];
-    header.extend(MAZE_METHODS.iter().map(|m| format!("{m}_routes")));
+    for m in MAZE_METHODS {
+        header.extend([
+            format!("{m}_routes"),
+            format!("{m}_goal_routes"),
+            format!("{m}_at_goal"),
+        ]);
+    }
     out.table = Table {
         header,
         rows: Vec::new(),
     };
     for (s, c) in cells.iter().enumerate() {
         let mut row = vec![s as f64];
-        row.extend(c.routes.iter().map(|r| *r as f64));
+        for k in 0..MAZE_METHODS.len() {
+            row.extend([
+                c.routes[k] as f64,
+                c.goal_routes[k] as f64,
+                c.at_goal[k] as f64,
+            ]);
+        }
         out.table.push(row);
     }
+    let n = scale.particles;
     for (k, m) in MAZE_METHODS.iter().enumerate() {
         let vals: Vec<f64> = cells.iter().map(|c| c.routes[k] as f64).collect();
         let about = format!(
-            "{m}: distinct routes (upper/lower) of the {} particles' final deterministic policies, mean over {seeds} seeds",
-            scale.particles
+            "{m}: distinct routes (upper/lower: the side of the block the path got past) of the {n} particles' \
+             final deterministic policies, mean over {seeds} seeds"
         );
         let metric = Metric::over_seeds(&format!("{m}_routes"), &vals, &about);
         out.metrics.push(match *m {
@@ -632,6 +690,23 @@ fn maze(ctx: &RunCtx) -> Result<Outcome> {
             "svpg_js" => metric.at_least(1.8, "issue 7"),
             _ => metric,
         });
+    }
+    for (k, m) in MAZE_METHODS.iter().enumerate() {
+        let vals: Vec<f64> = cells.iter().map(|c| c.goal_routes[k] as f64).collect();
+        let about = format!(
+            "{m}: distinct routes among the particles whose final deterministic policy reaches the goal, mean over {seeds} seeds"
+        );
+        out.metrics.push(Metric::over_seeds(
+            &format!("{m}_goal_routes"),
+            &vals,
+            &about,
+        ));
+        let vals: Vec<f64> = cells.iter().map(|c| c.at_goal[k] as f64).collect();
+        let about = format!(
+            "{m}: particles (of {n}) whose final deterministic policy reaches the goal, mean over {seeds} seeds"
+        );
+        out.metrics
+            .push(Metric::over_seeds(&format!("{m}_at_goal"), &vals, &about));
     }
     for (s, c) in cells.iter().enumerate() {
         for (k, m) in MAZE_METHODS.iter().enumerate() {
@@ -649,15 +724,21 @@ fn maze(ctx: &RunCtx) -> Result<Outcome> {
     out.config("particles", scale.particles);
     out.config("envs_per_particle", scale.envs);
     out.config("iterations", scale.iterations);
+    out.config("omega_iterations", scale.omega_iterations);
     out.config("js_density_steps", scale.js_steps);
     out.config("js_density_batch", scale.js_batch);
     out.config("seeds", seeds);
     out.notes.push(format!(
-        "{} particles, A2C (GAE 0.95) over {} fresh 100-step episodes each per iteration, {} iterations, alpha 10 (the paper's), Adam 3e-3, \
-         32-32 tanh, initial log-std -1; all particles of a seed start from one shared initial policy (plus a 1e-3 jitter). SVPG-JS: T 0.5, \
-         omega annealed linearly from 1 to 0 over 100 iterations (0.5 at the end of the quick profile's 50), {} density-network steps of {} pairs per particle per iteration. Routes are counted from route_of (the last corridor \
-         a path is in); a path in neither corridor counts as none.",
-        scale.particles, scale.envs, scale.iterations, scale.js_steps, scale.js_batch
+        "{n} particles, PPO (stein-pg's defaults: 4 epochs x 4 minibatches, clip 0.2, GAE 0.95, entropy 0.01) over {} fresh \
+         100-step episodes each per iteration, {} iterations, alpha 10 (the paper's), Adam 3e-3, each particle's policy \
+         gradient clipped to norm 0.5, 32-32 tanh, initial log-std -1; all particles of a seed start from one shared initial \
+         policy (plus a 1e-3 jitter). SVPG-JS: T 0.5, omega annealed linearly from 1 to 0 over the first {} iterations, then \
+         0; the explore gradient clipped to norm 0.5 like the policy gradients; {} density-network steps of {} pairs per \
+         particle per iteration. The maze's start and goal sit below the block's middle, so the lower route is the shorter \
+         (about 27 steps against 34). A particle's route is the side of the block its deterministic path got past \
+         (route_past_block; `none`: it never got past); a `*` marks a path that reaches the goal, and *_goal_routes counts \
+         only those.",
+        scale.envs, scale.iterations, scale.omega_iterations, scale.js_steps, scale.js_batch
     ));
     Ok(out)
 }

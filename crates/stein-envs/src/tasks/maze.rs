@@ -7,7 +7,8 @@
 //!  y=4  +------------------------------------------+
 //!       |           upper corridor                 |
 //!  y=2  |        +------------------+              |
-//!       |  S     |    wall block    |          G   |
+//!       |        |    wall block    |              |
+//!  y=-1 |  S     |                  |          G   |
 //!  y=-2 |        +------------------+              |
 //!       |           lower corridor                 |
 //!  y=-4 +------------------------------------------+
@@ -15,10 +16,13 @@
 //! ```
 //!
 //! * Arena `[0, 10] x [-4, 4]`, one solid wall block `[3, 7] x [-2, 2]`
-//!   ([`WALLS`]), start `(1, 0)` plus `U(+-0.1)` noise per axis, goal disc of
-//!   radius 0.5 around `(9, 0)`. The maze is symmetric about `y = 0`, so both
-//!   routes are equally short (about 11.2 units; at the top speed of 0.3 per
-//!   axis per step about 40 steps, inside the horizon of 100).
+//!   ([`WALLS`]), start `(1, -1)` plus `U(+-0.1)` noise per axis, goal disc of
+//!   radius 0.5 around `(9, -1)`. Start and goal sit 1 below the block's
+//!   middle, so the two routes differ in length, as a navigation task's
+//!   routes usually do: round the lower corner (1 below the start) about 8.5
+//!   units, at the top speed of 0.3 per axis per step about 27 steps; round the
+//!   upper corner (3 above it) about 11.2 units, about 34 steps. Both corridors
+//!   are 2 wide and both routes fit the horizon of 100 with room to spare.
 //! * Action `a` in `[-1, 1]^2`, clipped per axis; the move is `0.3 a`.
 //! * Collision by blocking: the move is applied one axis at a time (x, then
 //!   y); an axis move that would end strictly inside a wall stops at the face
@@ -28,12 +32,16 @@
 //! * Reward ([`MazeReward`]): `Sparse` gives 1 on the step that reaches the goal
 //!   and 0 otherwise; `Dense` adds potential-based shaping
 //!   `d(s) - d(s')` with `d` the straight-line distance to the goal centre, so an
-//!   episode's shaped part telescopes to `d(s0) - d(s_T)` and neither route is
-//!   favoured. Reaching the goal terminates.
+//!   episode's shaped part telescopes to `d(s0) - d(s_T)`: it favours neither
+//!   route beyond the shorter one's earlier arrival. Reaching the goal
+//!   terminates.
 //! * Observation and state: the position `[x, y]`. Horizon [`MAZE_HORIZON`].
 //!
-//! [`route_of`] tells which route a sequence of positions took;
-//! [`TwoRouteMaze::route`] tracks the same for the current episode.
+//! Which route a path took: [`route_past_block`] (the side of the block it
+//! got past; the experiments' route count), [`route_of`] (the last corridor
+//! it was in, whether or not it came out the far end) and [`goal_route`] (the
+//! route of a path that reached the goal). [`TwoRouteMaze::route`] tracks
+//! [`route_of`] for the current episode.
 
 use crate::env::{Action, Env, StepInfo};
 use crate::error::Result;
@@ -73,11 +81,11 @@ pub const WALLS: [Rect; 1] = [Rect {
     y1: 2.0,
 }];
 /// Centre of the start distribution.
-pub const START: [f64; 2] = [1.0, 0.0];
+pub const START: [f64; 2] = [1.0, -1.0];
 /// Half-width of the uniform start noise per axis.
 pub const START_NOISE: f64 = 0.1;
 /// Centre of the goal disc.
-pub const GOAL: [f64; 2] = [9.0, 0.0];
+pub const GOAL: [f64; 2] = [9.0, -1.0];
 /// Radius of the goal disc.
 pub const GOAL_RADIUS: f64 = 0.5;
 /// Largest move per axis per step.
@@ -96,7 +104,8 @@ pub enum MazeReward {
     Dense,
 }
 
-/// Which way around the wall block a trajectory went.
+/// Which way around the wall block a trajectory went (see the module docs for
+/// the three ways of telling).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Route {
     /// Through the corridor above the block (`y > 2`).
@@ -133,6 +142,38 @@ pub fn route_of(positions: &[[f64; 2]]) -> Route {
         .map(|&p| corridor(p))
         .find(|r| *r != Route::None)
         .unwrap_or(Route::None)
+}
+
+/// The side of the block a trajectory got past: at its first step from
+/// `x <= x1` to `x > x1` (`x1` the block's far face), [`Route::Upper`] if the
+/// position before it was level with or above the block's top, [`Route::Lower`]
+/// if level with or below its bottom; [`Route::None`] if it never got past
+/// the block (or crossed beside it, which only a path set inside the block can
+/// do). A path that enters a corridor and turns back took no route; one that
+/// got past the block and then wandered off still took the one it used.
+pub fn route_past_block(positions: &[[f64; 2]]) -> Route {
+    let w = WALLS[0];
+    positions
+        .windows(2)
+        .find(|s| s[0][0] <= w.x1 && s[1][0] > w.x1)
+        .map_or(Route::None, |s| {
+            if s[0][1] >= w.y1 {
+                Route::Upper
+            } else if s[0][1] <= w.y0 {
+                Route::Lower
+            } else {
+                Route::None
+            }
+        })
+}
+
+/// The route of a trajectory that reached the goal: [`route_past_block`] if
+/// its last position is in the goal disc, else [`Route::None`].
+pub fn goal_route(positions: &[[f64; 2]]) -> Route {
+    match positions.last() {
+        Some(&p) if at_goal(p) => route_past_block(positions),
+        _ => Route::None,
+    }
 }
 
 /// The position after moving from `p` by `d` (already scaled), with blocking
