@@ -21,6 +21,31 @@ impl RunningMeanStd {
         }
     }
 
+    /// The statistics `mean`, `var` and `count` read back (from
+    /// [`RunningMeanStd::mean`], [`RunningMeanStd::var`] and
+    /// [`RunningMeanStd::count`], e.g. for a checkpoint): equal non-empty
+    /// lengths, finite means, finite non-negative variances, a finite positive
+    /// count; anything else is an error.
+    pub fn from_parts(mean: Vec<f64>, var: Vec<f64>, count: f64) -> Result<Self> {
+        let ok = !mean.is_empty()
+            && mean.len() == var.len()
+            && mean.iter().all(|m| m.is_finite())
+            && var.iter().all(|v| v.is_finite() && *v >= 0.0)
+            && count.is_finite()
+            && count > 0.0;
+        if !ok {
+            return Err(NnError::InvalidParam {
+                name: "RunningMeanStd::from_parts",
+                reason: format!(
+                    "mean ({}) and var ({}) of one non-zero length, finite, var >= 0, count > 0 (got {count})",
+                    mean.len(),
+                    var.len()
+                ),
+            });
+        }
+        Ok(Self { mean, var, count })
+    }
+
     pub fn dim(&self) -> usize {
         self.mean.len()
     }
@@ -106,5 +131,18 @@ mod tests {
             assert!((r.var()[k] - v).abs() < 1e-3, "{} {v}", r.var()[k]);
         }
         assert!(r.update(&[1.0]).is_err());
+    }
+
+    #[test]
+    fn from_parts_round_trips_and_rejects_bad_statistics() {
+        let mut r = RunningMeanStd::new(2);
+        r.update(&[1.0, 2.0, 3.0, -4.0]).unwrap_or_default();
+        let back = RunningMeanStd::from_parts(r.mean().to_vec(), r.var().to_vec(), r.count());
+        assert_eq!(back.ok(), Some(r));
+        assert!(RunningMeanStd::from_parts(vec![], vec![], 1.0).is_err());
+        assert!(RunningMeanStd::from_parts(vec![0.0], vec![1.0, 1.0], 1.0).is_err());
+        assert!(RunningMeanStd::from_parts(vec![0.0], vec![-1.0], 1.0).is_err());
+        assert!(RunningMeanStd::from_parts(vec![f64::NAN], vec![1.0], 1.0).is_err());
+        assert!(RunningMeanStd::from_parts(vec![0.0], vec![1.0], 0.0).is_err());
     }
 }

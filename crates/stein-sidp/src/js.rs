@@ -287,6 +287,10 @@ pub struct JsRepulsion {
     last: Option<JsEstimate>,
 }
 
+/// Bytes of a ChaCha8 RNG's state in a checkpoint: seed, stream, word
+/// position.
+const RNG_BYTES: usize = 32 + 8 + 16;
+
 fn fingerprint(r: &Rollout) -> u64 {
     let mut h = 0xcbf2_9ce4_8422_2325u64 ^ (r.steps as u64) ^ ((r.n as u64) << 32);
     for v in r.obs.iter().chain(&r.actions) {
@@ -495,6 +499,9 @@ impl Repulsion for JsRepulsion {
         Ok(self.terms_of(input)?)
     }
 
+    /// The density networks, the auxiliary critics, their optimizers, the
+    /// iteration (for omega), the density networks' input statistics and the
+    /// RNG: a resumed run takes exactly the steps of an uninterrupted one.
     fn save_state(&self, ck: &mut Checkpoint) -> stein_svpg::Result<()> {
         ck.add_ensemble("js_density", &self.density.net);
         ck.add_adam("js_density_opt", &self.density.opt)?;
@@ -502,6 +509,22 @@ impl Repulsion for JsRepulsion {
         ck.add_adam("js_aux_critic_opt", &self.aux_critic.opt)?;
         let it = Tensor::new(&[self.iteration as f32], &Device::Cpu)?;
         ck.add_tensor("js_iteration", &it);
+        // The density networks' input statistics: [mean | var | count].
+        let norm = &self.density.norm;
+        let mut stats = norm.mean().to_vec();
+        stats.extend_from_slice(norm.var());
+        stats.push(norm.count());
+        let len = stats.len();
+        ck.add_tensor(
+            "js_density_norm",
+            &Tensor::from_vec(stats, len, &Device::Cpu)?,
+        );
+        // The RNG as seed, stream and word position (bytes).
+        let mut rng = Vec::with_capacity(RNG_BYTES);
+        rng.extend_from_slice(&self.rng.get_seed());
+        rng.extend_from_slice(&self.rng.get_stream().to_le_bytes());
+        rng.extend_from_slice(&self.rng.get_word_pos().to_le_bytes());
+        ck.add_tensor("js_rng", &Tensor::from_vec(rng, RNG_BYTES, &Device::Cpu)?);
         Ok(())
     }
 
@@ -512,7 +535,28 @@ impl Repulsion for JsRepulsion {
         ck.restore_adam("js_aux_critic_opt", &mut self.aux_critic.opt)?;
         let it = ck.tensor_shaped("js_iteration", &[1])?.to_vec1::<f32>()?;
         self.iteration = it.first().map_or(0, |v| *v as usize);
+        let d = self.density.dim;
+        let stats = ck
+            .tensor_shaped("js_density_norm", &[2 * d + 1])?
+            .to_dtype(candle_core::DType::F64)?
+            .to_vec1::<f64>()?;
+        self.density.norm = RunningMeanStd::from_parts(
+            stats[..d].to_vec(),
+            stats[d..2 * d].to_vec(),
+            stats[2 * d],
+        )?;
+        let rng = ck.tensor_shaped("js_rng", &[RNG_BYTES])?.to_vec1::<u8>()?;
+        let mut seed = [0u8; 32];
+        seed.copy_from_slice(&rng[..32]);
+        let mut stream = [0u8; 8];
+        stream.copy_from_slice(&rng[32..40]);
+        let mut word_pos = [0u8; 16];
+        word_pos.copy_from_slice(&rng[40..]);
+        self.rng = ChaCha8Rng::from_seed(seed);
+        self.rng.set_stream(u64::from_le_bytes(stream));
+        self.rng.set_word_pos(u128::from_le_bytes(word_pos));
         self.cache = None;
+        self.last = None;
         Ok(())
     }
 }
