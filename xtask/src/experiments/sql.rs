@@ -145,21 +145,30 @@ fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
         Profile::Quick if ctx.seeds == Profile::Quick.default_seeds() => 5,
         _ => ctx.seeds,
     };
-    // Ours: the paper's figure gives no step count; 20,000 steps is 200 of the
-    // code's 100-step epochs.
-    let steps = ctx.profile.pick(5000usize, 20_000);
+    // Ours: the paper's figure gives no step count; 8000 and 20,000 steps are 80
+    // and 200 of the code's 100-step epochs (`epoch_length=100` in
+    // `examples/multigoal_sql.py`, which runs 1000 of them).
+    let steps = ctx.profile.pick(8000usize, 20_000);
     let mut sql = SqlParams::paper().multigoal();
     if ctx.profile == Profile::Quick {
-        // Quick: the code's 32 kernel and 16 value particles instead of the
-        // paper's 100 and 50 (the sampler update's cost grows with K), and a
-        // hard target copy every 100 updates instead of 1000, so that 5000
-        // steps see 49 copies (value propagation needs several).
+        // Quick: the code's multigoal example's 32 kernel and 16 value particles
+        // (`kernel_n_particles=32`, `value_n_particles=16` in
+        // `examples/multigoal_sql.py`) instead of the paper's 100 and 50 (the
+        // sampler update's cost grows with K). The target network keeps the
+        // paper's and the code's hard copy every 1000 updates: copying every
+        // 100 let the critic bootstrap its own extrapolation into rarely
+        // visited goals' basins ten times as often, and the soft Q at the origin
+        // settled with one or two goals 5+ nats below the others (the sampler
+        // followed it faithfully), so those goals were never visited again.
         sql.kernel_particles = 32;
         sql.value_particles = 16;
-        sql.q.target_update = TargetUpdate::Hard { interval: 100 };
     }
     sql.q.replay_capacity = steps;
-    let ddpg = DdpgParams::sharing(&sql);
+    let mut ddpg = DdpgParams::sharing(&sql);
+    // DDPG's own target rule (Lillicrap et al. 2016: Polyak averaging with
+    // tau = 0.001 for the critic and the actor) rather than SQL's hard copy.
+    ddpg.q.target_update = TargetUpdate::Polyak { tau: 0.001 };
+    ddpg.actor_target_update = TargetUpdate::Polyak { tau: 0.001 };
     ctx.progress.set_length(2 * seeds as u64);
 
     let sql_cells = ctx.over_seeds_n(seeds, |seed, rng| {
@@ -252,18 +261,20 @@ fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
     out.config("reward_scale", sql.q.reward_scale);
     out.config("q_lr", sql.q.q_adam.lr);
     out.config("policy_lr", sql.policy_adam.lr);
+    out.config("target_update", format!("{:?}", sql.q.target_update));
     out.config("ddpg_exploration_std", ddpg.exploration_std);
+    out.config("ddpg_target_update", format!("{:?}", ddpg.q.target_update));
     out.notes.push(format!(
         "Preset: SqlParams::paper().multigoal() (hidden {:?}, batch {}, reward scale {}, training from step {}){}; \
-         DDPG shares the Q network, buffer, batch and schedule (DdpgParams::sharing). metrics.csv: method 0 = SQL, 1 = DDPG.",
+         DDPG shares the Q network, buffer, batch and update schedule (DdpgParams::sharing), with its own Polyak targets (tau 0.001, Lillicrap et al.). metrics.csv: method 0 = SQL, 1 = DDPG.",
         sql.q.hidden,
         sql.q.batch_size,
         sql.q.reward_scale,
         sql.q.learning_starts,
         if ctx.profile == Profile::Quick {
             format!(
-                ", with K = {} kernel and M = {} value particles and a hard target copy every 100 updates in the quick profile",
-                sql.kernel_particles, sql.value_particles
+                ", with the code's multigoal K = {} kernel and M = {} value particles in the quick profile; target: {:?}",
+                sql.kernel_particles, sql.value_particles, sql.q.target_update
             )
         } else {
             String::new()
