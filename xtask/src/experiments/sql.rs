@@ -358,8 +358,13 @@ fn multigoal_plot(path: &std::path::Path, sql: &GoalCell, ddpg: &GoalCell) -> Re
             for p in &cell.paths {
                 let pts: Vec<(f64, f64)> =
                     p.chunks(2).map(|c| (c[0] as f64, c[1] as f64)).collect();
+                // One element per step: a thick polyline's miter joins spike far
+                // out of the panel where a stochastic path turns back on itself.
                 chart
-                    .draw_series(LineSeries::new(pts, RED.stroke_width(2)))
+                    .draw_series(
+                        pts.windows(2)
+                            .map(|w| PathElement::new(vec![w[0], w[1]], RED.stroke_width(2))),
+                    )
                     .map_err(|e| e.to_string())?;
             }
             chart
