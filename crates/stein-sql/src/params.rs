@@ -149,8 +149,10 @@ impl SqlParams {
 
     /// The paper's multigoal settings on top of a preset (REFERENCES section 5):
     /// reward scale 0.1 (alpha = 10), batch 64, training from step 100, 100
-    /// kernel particles, and two hidden layers of 100 units (the multigoal
-    /// example's `hidden_layer_sizes=(100, 100)`).
+    /// kernel particles (REFERENCES section 5), and two hidden layers of 100
+    /// units. The width is our choice for this 2-D task, not a published
+    /// figure: the authors' multigoal example keeps the code's 128 and the
+    /// paper's appendix gives 200.
     pub fn multigoal(mut self) -> Self {
         self.q.reward_scale = 0.1;
         self.q.batch_size = 64;
