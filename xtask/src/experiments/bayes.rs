@@ -57,8 +57,8 @@ fn bayeslr(ctx: &RunCtx) -> Result<Outcome> {
 
         // SVGD from the authors' initialisation: alpha ~ Gamma(1, scale 0.01),
         // w ~ N(0, 1/alpha), theta = [w, log alpha].
-        let prior =
-            Gamma::new(1.0, 0.01).map_err(|e| crate::error::XtaskError::Usage(e.to_string()))?;
+        let prior = Gamma::new(1.0, 0.01)
+            .map_err(|e| crate::error::XtaskError::Library(format!("rand_distr: {e}")))?;
         let mut init = Vec::with_capacity(particles * (d + 1));
         for _ in 0..particles {
             let alpha = Distribution::<f64>::sample(&prior, rng).max(1e-12);
