@@ -60,7 +60,8 @@ impl ActionKind {
 
 /// Architecture of an agent (CleanRL's PPO agent by default: 64-64 tanh actor
 /// and critic, orthogonal init with gain sqrt(2), actor output gain 0.01, critic
-/// output gain 1, log-std initialised to 0).
+/// output gain 1, log-std initialised to 0, identity output: an unbounded
+/// Gaussian mean).
 #[derive(Debug, Clone, PartialEq)]
 pub struct AgentSpec {
     pub actor_hidden: Vec<usize>,
@@ -70,6 +71,9 @@ pub struct AgentSpec {
     pub critic: bool,
     pub log_std_init: f64,
     pub actor_output_gain: f64,
+    /// Applied to the actor's output (the Gaussian mean or the logits):
+    /// `Tanh` keeps a Gaussian mean inside `[-1, 1]`.
+    pub actor_output_activation: Activation,
 }
 
 impl Default for AgentSpec {
@@ -81,6 +85,7 @@ impl Default for AgentSpec {
             critic: true,
             log_std_init: 0.0,
             actor_output_gain: 0.01,
+            actor_output_activation: Activation::Identity,
         }
     }
 }
@@ -121,6 +126,7 @@ impl Agent {
         };
         let actor_spec = MlpSpec::new(obs_dim, &spec.actor_hidden, kind.output_dim())
             .activation(spec.activation)
+            .output_activation(spec.actor_output_activation)
             .init(
                 Init::Orthogonal { gain },
                 Init::Orthogonal {

@@ -145,6 +145,7 @@ impl Default for SvpgParams {
                 critic: false,
                 log_std_init: 0.0,
                 actor_output_gain: 0.01,
+                actor_output_activation: Activation::Identity,
             },
         }
     }

@@ -518,7 +518,13 @@ fn maze_params(method: &str, s: &MazeScale) -> SvpgParams {
     p.critic_adam = AdamParams::with_lr(3e-3);
     p.agent.actor_hidden = vec![32, 32];
     p.agent.critic_hidden = vec![32, 32];
-    p.agent.log_std_init = -1.0;
+    // The Gaussian mean squashed into the action box and an initial std of 1:
+    // with an unbounded mean, SVPG-JS's explore phase (its auxiliary reward
+    // is over clipped state-action pairs, where a saturated action is a point
+    // mass) drove the means to about +-3, into the walls, where every sample
+    // clipped to the same move and PPO's exploit phase had no signal left.
+    p.agent.log_std_init = 0.0;
+    p.agent.actor_output_activation = stein_nn::Activation::Tanh;
     p
 }
 
@@ -626,13 +632,14 @@ fn shared_init(agent: &Agent, init_seed: u64, jitter_seed: u64) -> Result<()> {
 }
 
 fn maze(ctx: &RunCtx) -> Result<Outcome> {
-    // SVPG-JS anneals omega over the first 3/8 of the run and exploits for the
-    // rest, so each particle settles on the route its exploration found.
+    // SVPG-JS anneals omega over the first iterations (30 of the quick
+    // profile's 140) and exploits for the rest, so each particle settles on,
+    // and learns to finish, the route its exploration found.
     let scale = ctx.profile.pick(
         MazeScale {
             particles: 6,
             envs: 2,
-            iterations: 80,
+            iterations: 140,
             omega_iterations: 30,
             js_steps: 3,
             js_batch: 64,
@@ -731,7 +738,7 @@ fn maze(ctx: &RunCtx) -> Result<Outcome> {
     out.notes.push(format!(
         "{n} particles, PPO (stein-pg's defaults: 4 epochs x 4 minibatches, clip 0.2, GAE 0.95, entropy 0.01) over {} fresh \
          100-step episodes each per iteration, {} iterations, alpha 10 (the paper's), Adam 3e-3, each particle's policy \
-         gradient clipped to norm 0.5, 32-32 tanh, initial log-std -1; all particles of a seed start from one shared initial \
+         gradient clipped to norm 0.5, 32-32 tanh, the Gaussian mean squashed by tanh into [-1, 1], initial log-std 0; all particles of a seed start from one shared initial \
          policy (plus a 1e-3 jitter). SVPG-JS: T 0.5, omega annealed linearly from 1 to 0 over the first {} iterations, then \
          0; the explore gradient clipped to norm 0.5 like the policy gradients; {} density-network steps of {} pairs per \
          particle per iteration. The maze's start and goal sit below the block's middle, so the lower route is the shorter \
