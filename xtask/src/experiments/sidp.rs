@@ -632,7 +632,7 @@ fn shared_init(agent: &Agent, init_seed: u64, jitter_seed: u64) -> Result<()> {
 }
 
 fn maze(ctx: &RunCtx) -> Result<Outcome> {
-    // SVPG-JS anneals omega over the first iterations (30 of the quick
+    // SVPG-JS anneals omega over the first iterations (15 of the quick
     // profile's 140) and exploits for the rest, so each particle settles on,
     // and learns to finish, the route its exploration found.
     let scale = ctx.profile.pick(
@@ -640,7 +640,7 @@ fn maze(ctx: &RunCtx) -> Result<Outcome> {
             particles: 6,
             envs: 2,
             iterations: 140,
-            omega_iterations: 30,
+            omega_iterations: 15,
             js_steps: 3,
             js_batch: 64,
         },
