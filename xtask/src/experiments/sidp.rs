@@ -18,12 +18,12 @@
 //!   lower route is the shorter). Metric `{method}_routes`, `method` in
 //!   `independent`, `svpg_rbf`, `svpg_js`: the number of distinct routes taken
 //!   by the particles' final deterministic policies, a route being the side of
-//!   the block a path got past (`route_past_block`: upper or lower; a path
-//!   that never got past the block took none), mean over seeds (at least 5).
-//!   Also reported, without thresholds: `{method}_goal_routes` (distinct routes
-//!   among the paths that reach the goal) and `{method}_at_goal` (particles
-//!   whose path reaches it). Plot `maze_paths.png`: every particle's path, one
-//!   panel per method and seed.
+//!   the block a path got past (`route_past_block`: upper or lower) and taken
+//!   when the path reaches the goal by it (`goal_route`), mean over seeds (at
+//!   least 5). Also reported, without thresholds: `{method}_past_block_routes`
+//!   (distinct routes past the block of all paths, whether or not they reach
+//!   the goal) and `{method}_at_goal` (particles whose path reaches it). Plot
+//!   `maze_paths.png`: every particle's path, one panel per method and seed.
 
 use super::{Experiment, Metric, Outcome, Table};
 use crate::error::{Result, XtaskError};
@@ -665,7 +665,7 @@ fn maze(ctx: &RunCtx) -> Result<Outcome> {
     for m in MAZE_METHODS {
         header.extend([
             format!("{m}_routes"),
-            format!("{m}_goal_routes"),
+            format!("{m}_past_block_routes"),
             format!("{m}_at_goal"),
         ]);
     }
@@ -677,8 +677,8 @@ fn maze(ctx: &RunCtx) -> Result<Outcome> {
         let mut row = vec![s as f64];
         for k in 0..MAZE_METHODS.len() {
             row.extend([
-                c.routes[k] as f64,
                 c.goal_routes[k] as f64,
+                c.routes[k] as f64,
                 c.at_goal[k] as f64,
             ]);
         }
@@ -686,10 +686,11 @@ fn maze(ctx: &RunCtx) -> Result<Outcome> {
     }
     let n = scale.particles;
     for (k, m) in MAZE_METHODS.iter().enumerate() {
-        let vals: Vec<f64> = cells.iter().map(|c| c.routes[k] as f64).collect();
+        // A route is taken when a particle's final policy reaches the goal by it.
+        let vals: Vec<f64> = cells.iter().map(|c| c.goal_routes[k] as f64).collect();
         let about = format!(
-            "{m}: distinct routes (upper/lower: the side of the block the path got past) of the {n} particles' \
-             final deterministic policies, mean over {seeds} seeds"
+            "{m}: distinct routes (upper/lower: the side of the block the path got past) among the {n} particles' \
+             final deterministic paths that reach the goal, mean over {seeds} seeds"
         );
         let metric = Metric::over_seeds(&format!("{m}_routes"), &vals, &about);
         out.metrics.push(match *m {
@@ -699,12 +700,13 @@ fn maze(ctx: &RunCtx) -> Result<Outcome> {
         });
     }
     for (k, m) in MAZE_METHODS.iter().enumerate() {
-        let vals: Vec<f64> = cells.iter().map(|c| c.goal_routes[k] as f64).collect();
+        let vals: Vec<f64> = cells.iter().map(|c| c.routes[k] as f64).collect();
         let about = format!(
-            "{m}: distinct routes among the particles whose final deterministic policy reaches the goal, mean over {seeds} seeds"
+            "{m}: distinct routes past the block of all {n} particles' final deterministic paths, whether or not \
+             they reach the goal, mean over {seeds} seeds"
         );
         out.metrics.push(Metric::over_seeds(
-            &format!("{m}_goal_routes"),
+            &format!("{m}_past_block_routes"),
             &vals,
             &about,
         ));
@@ -743,8 +745,8 @@ fn maze(ctx: &RunCtx) -> Result<Outcome> {
          0; the explore gradient clipped to norm 0.5 like the policy gradients; {} density-network steps of {} pairs per \
          particle per iteration. The maze's start and goal sit below the block's middle, so the lower route is the shorter \
          (about 27 steps against 34). A particle's route is the side of the block its deterministic path got past \
-         (route_past_block; `none`: it never got past); a `*` marks a path that reaches the goal, and *_goal_routes counts \
-         only those.",
+         (route_past_block; `none`: it never got past); a `*` marks a path that reaches the goal; *_routes counts \
+         only those (a route is taken when the final policy reaches the goal by it), *_past_block_routes all.",
         scale.envs, scale.iterations, scale.omega_iterations, scale.js_steps, scale.js_batch
     ));
     Ok(out)
