@@ -63,8 +63,10 @@ pub fn experiments() -> Vec<Experiment> {
     ]
 }
 
+/// A library's error (exit 1): these come from the crates, not from the
+/// command line.
 fn err<E: std::fmt::Display>(what: &'static str) -> impl Fn(E) -> XtaskError {
-    move |e| XtaskError::Usage(format!("{what}: {e}"))
+    move |e| XtaskError::Library(format!("{what}: {e}"))
 }
 
 // ---------------------------------------------------------------- episodic
