@@ -122,13 +122,26 @@ pub fn pass_count(f: &Finished) -> (usize, usize) {
     (checks.iter().filter(|p| **p).count(), checks.len())
 }
 
+/// "3 seeds (0 to 2)": the seeds an experiment's cells ran.
+fn seeds_text(n: usize) -> String {
+    match n {
+        1 => "1 seed (0)".to_string(),
+        n => format!("{n} seeds (0 to {})", n.saturating_sub(1)),
+    }
+}
+
 /// The body of an experiment's report; `link_prefix` goes before file names.
 fn experiment_body(f: &Finished, link_prefix: &str) -> String {
     let mut s = String::new();
     let e = &f.experiment;
     let _ = writeln!(s, "{}\n", e.description);
     let _ = writeln!(s, "Reproduces: {}\n", e.paper);
-    let _ = writeln!(s, "Profile `{}`, seeds 0..{}.\n", f.profile.name(), f.seeds,);
+    let _ = writeln!(
+        s,
+        "Profile `{}`, {}.\n",
+        f.profile.name(),
+        seeds_text(f.seeds)
+    );
     s.push_str(&metric_table(f));
     s.push('\n');
     for m in &f.outcome.metrics {
@@ -317,11 +330,11 @@ pub fn joint_html(out: &Path, done: &[Finished], prov: &Provenance) -> Result<St
         let _ = writeln!(s, "<h2 id=\"{0}\">{0}</h2>", e.name);
         let _ = writeln!(
             s,
-            "<p>{}</p>\n<p>Reproduces: {}</p>\n<p>Profile <code>{}</code>, seeds 0..{}.</p>",
+            "<p>{}</p>\n<p>Reproduces: {}</p>\n<p>Profile <code>{}</code>, {}.</p>",
             html_text(e.description),
             html_text(e.paper),
             f.profile.name(),
-            f.seeds
+            seeds_text(f.seeds)
         );
         s.push_str("<table><tr><th>metric</th><th>measured</th><th>paper</th><th>threshold</th><th>pass</th></tr>\n");
         for m in &f.outcome.metrics {

@@ -153,6 +153,9 @@ struct Cells {
     missing: Mutex<Vec<String>>,
     /// Seconds spent on each computed cell (timing.json only).
     seconds: Mutex<BTreeMap<String, f64>>,
+    /// The most seeds any `over_*` call ran (an experiment may run more than
+    /// the sweep's `--seeds`, e.g. the 5 an issue's threshold averages over).
+    seeds_used: AtomicUsize,
 }
 
 /// What an experiment's `run` gets.
@@ -234,6 +237,7 @@ impl RunCtx {
         T: Serialize + DeserializeOwned + Send,
         F: Fn(u64, &mut ChaCha8Rng) -> Result<T> + Sync,
     {
+        self.cells.seeds_used.fetch_max(n, Ordering::Relaxed);
         let keys: Vec<(String, u64)> = (0..n as u64).map(|s| (String::new(), s)).collect();
         self.run_cells(
             keys,
@@ -258,6 +262,9 @@ impl RunCtx {
                 )));
             }
         }
+        self.cells
+            .seeds_used
+            .fetch_max(self.seeds, Ordering::Relaxed);
         let seeds = self.seeds as u64;
         let keys: Vec<(String, u64)> = configs
             .iter()
@@ -613,6 +620,7 @@ fn run_one(
         reused: AtomicUsize::new(0),
         missing: Mutex::new(Vec::new()),
         seconds: Mutex::new(BTreeMap::new()),
+        seeds_used: AtomicUsize::new(0),
     };
     let dir = if shard {
         sweep.out.join(".shard-scratch").join(e.name)
@@ -647,7 +655,10 @@ fn run_one(
         let finished = Finished {
             experiment: *e,
             profile: sweep.profile,
-            seeds: sweep.seeds,
+            seeds: match ctx.cells.seeds_used.load(Ordering::Relaxed) {
+                0 => sweep.seeds,
+                n => n,
+            },
             outcome,
         };
         report::write_experiment(&dir, &finished)?;
