@@ -10,10 +10,15 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use candle_core::{DType, Device, Tensor};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 
 use crate::ensemble::Ensemble;
 use crate::error::{NnError, Result};
 use crate::optim::Adam;
+
+/// Bytes of a saved ChaCha8 RNG: seed, stream, word position.
+const RNG_BYTES: usize = 32 + 8 + 16;
 
 /// A set of named tensors to save or restored from a file.
 #[derive(Debug, Clone, Default)]
@@ -40,6 +45,18 @@ impl Checkpoint {
         self.tensors.insert(format!("{name}.v"), adam.v().clone());
         let t = Tensor::new(&[adam.step_count() as f64], adam.m().device())?;
         self.tensors.insert(format!("{name}.t"), t);
+        Ok(self)
+    }
+
+    /// Adds a ChaCha8 RNG's exact position as `name`: its seed, stream and word
+    /// position, as 56 bytes (restored by [`Checkpoint::restore_rng`]).
+    pub fn add_rng(&mut self, name: &str, rng: &ChaCha8Rng) -> Result<&mut Self> {
+        let mut bytes = Vec::with_capacity(RNG_BYTES);
+        bytes.extend_from_slice(&rng.get_seed());
+        bytes.extend_from_slice(&rng.get_stream().to_le_bytes());
+        bytes.extend_from_slice(&rng.get_word_pos().to_le_bytes());
+        let t = Tensor::from_vec(bytes, RNG_BYTES, &Device::Cpu)?;
+        self.tensors.insert(name.to_string(), t);
         Ok(self)
     }
 
@@ -105,6 +122,20 @@ impl Checkpoint {
             });
         }
         Ok(t)
+    }
+
+    /// The RNG saved as `name` by [`Checkpoint::add_rng`], at the same position.
+    pub fn restore_rng(&self, name: &str) -> Result<ChaCha8Rng> {
+        // The shape check makes the slices below exactly 32 + 8 + 16 bytes.
+        let bytes = self.tensor_shaped(name, &[RNG_BYTES])?.to_vec1::<u8>()?;
+        let (mut seed, mut stream, mut word_pos) = ([0u8; 32], [0u8; 8], [0u8; 16]);
+        seed.copy_from_slice(&bytes[..32]);
+        stream.copy_from_slice(&bytes[32..40]);
+        word_pos.copy_from_slice(&bytes[40..]);
+        let mut rng = ChaCha8Rng::from_seed(seed);
+        rng.set_stream(u64::from_le_bytes(stream));
+        rng.set_word_pos(u128::from_le_bytes(word_pos));
+        Ok(rng)
     }
 
     /// Loads `{name}.params` into `e` (same `[n, P]`).

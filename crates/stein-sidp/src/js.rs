@@ -287,10 +287,6 @@ pub struct JsRepulsion {
     last: Option<JsEstimate>,
 }
 
-/// Bytes of a ChaCha8 RNG's state in a checkpoint: seed, stream, word
-/// position.
-const RNG_BYTES: usize = 32 + 8 + 16;
-
 fn fingerprint(r: &Rollout) -> u64 {
     let mut h = 0xcbf2_9ce4_8422_2325u64 ^ (r.steps as u64) ^ ((r.n as u64) << 32);
     for v in r.obs.iter().chain(&r.actions) {
@@ -519,12 +515,7 @@ impl Repulsion for JsRepulsion {
             "js_density_norm",
             &Tensor::from_vec(stats, len, &Device::Cpu)?,
         );
-        // The RNG as seed, stream and word position (bytes).
-        let mut rng = Vec::with_capacity(RNG_BYTES);
-        rng.extend_from_slice(&self.rng.get_seed());
-        rng.extend_from_slice(&self.rng.get_stream().to_le_bytes());
-        rng.extend_from_slice(&self.rng.get_word_pos().to_le_bytes());
-        ck.add_tensor("js_rng", &Tensor::from_vec(rng, RNG_BYTES, &Device::Cpu)?);
+        ck.add_rng("js_rng", &self.rng)?;
         Ok(())
     }
 
@@ -545,16 +536,7 @@ impl Repulsion for JsRepulsion {
             stats[d..2 * d].to_vec(),
             stats[2 * d],
         )?;
-        let rng = ck.tensor_shaped("js_rng", &[RNG_BYTES])?.to_vec1::<u8>()?;
-        let mut seed = [0u8; 32];
-        seed.copy_from_slice(&rng[..32]);
-        let mut stream = [0u8; 8];
-        stream.copy_from_slice(&rng[32..40]);
-        let mut word_pos = [0u8; 16];
-        word_pos.copy_from_slice(&rng[40..]);
-        self.rng = ChaCha8Rng::from_seed(seed);
-        self.rng.set_stream(u64::from_le_bytes(stream));
-        self.rng.set_word_pos(u128::from_le_bytes(word_pos));
+        self.rng = ck.restore_rng("js_rng")?;
         self.cache = None;
         self.last = None;
         Ok(())

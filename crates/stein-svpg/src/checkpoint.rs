@@ -11,8 +11,6 @@
 use std::path::Path;
 
 use candle_core::{DType, Device, Tensor};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use stein_nn::Checkpoint;
 use stein_pg::PolicyGradient;
 
@@ -20,9 +18,6 @@ use crate::algorithm::{IterationStats, Svpg};
 use crate::error::{Result, SvpgError};
 use crate::params::Sampling;
 use crate::repulsion::Repulsion;
-
-/// Bytes of the RNG's state: seed, stream, word position.
-const RNG_BYTES: usize = 32 + 8 + 16;
 
 fn invalid(reason: String) -> SvpgError {
     SvpgError::InvalidParam {
@@ -62,11 +57,7 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
             ck.add_ensemble("critic", c);
             ck.add_adam("critic_adam", adam)?;
         }
-        let mut rng = Vec::with_capacity(RNG_BYTES);
-        rng.extend_from_slice(&self.rng.get_seed());
-        rng.extend_from_slice(&self.rng.get_stream().to_le_bytes());
-        rng.extend_from_slice(&self.rng.get_word_pos().to_le_bytes());
-        ck.add_tensor("svpg.rng", &Tensor::from_vec(rng, RNG_BYTES, &dev)?);
+        ck.add_rng("svpg.rng", &self.rng)?;
         let fp = self.fingerprint().into_bytes();
         let fp_len = fp.len();
         ck.add_tensor("svpg.fingerprint", &Tensor::from_vec(fp, fp_len, &dev)?);
@@ -101,9 +92,7 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
             )));
         }
         let n = self.agent.n();
-        let rng = ck
-            .tensor_shaped("svpg.rng", &[RNG_BYTES])?
-            .to_vec1::<u8>()?;
+        let rng = ck.restore_rng("svpg.rng")?;
         let global_step = ck.tensor_shaped("svpg.counters", &[1])?.to_vec1::<f64>()?[0];
         let returns = ck.tensor_shaped("svpg.returns", &[n])?.to_vec1::<f64>()?;
         let history = ck.tensor("svpg.history")?.to_dtype(DType::F64)?;
@@ -128,15 +117,7 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
             ck.restore_adam("critic_adam", adam)?;
         }
         self.repulsion.load_state(&ck)?;
-        let mut seed = [0u8; 32];
-        seed.copy_from_slice(&rng[..32]);
-        let mut stream = [0u8; 8];
-        stream.copy_from_slice(&rng[32..40]);
-        let mut word_pos = [0u8; 16];
-        word_pos.copy_from_slice(&rng[40..]);
-        self.rng = ChaCha8Rng::from_seed(seed);
-        self.rng.set_stream(u64::from_le_bytes(stream));
-        self.rng.set_word_pos(u128::from_le_bytes(word_pos));
+        self.rng = rng;
         self.collector.set_global_step(global_step as usize);
         self.returns = returns;
         self.history = history;
