@@ -504,9 +504,6 @@ fn sample_band<T: Real, P: RadialProfile>(
     let (Some(&kmin), Some(&kmax)) = (kmin, kmax) else {
         return (T::zero(), T::zero());
     };
-    if m == 0 {
-        return (T::zero(), T::zero());
-    }
     let margin = 2 * (m as f64).sqrt() as usize + 2;
     let position = |k: usize| (k as f64 / total as f64 * m as f64) as usize;
     let (plo, phi) = (
