@@ -11,7 +11,8 @@ use rand::Rng;
 
 use crate::error::{NnError, Result};
 use crate::fused::{dense_layers, forward_all, Dense, ForwardTape, InferBuffers, KeptTape, MlpOp};
-use crate::mlp::{Layout, MlpSpec};
+use crate::init::Init;
+use crate::mlp::{BiasInit, Layout, MlpSpec};
 
 /// `n` networks of one architecture (see the module docs).
 #[derive(Debug, Clone)]
@@ -46,7 +47,15 @@ impl Ensemble {
                     spec.hidden_init
                 };
                 flat.extend(init.sample(layer.fan_in, layer.fan_out, rng));
-                flat.extend(std::iter::repeat_n(spec.bias_init as f32, layer.fan_out));
+                match spec.bias_init {
+                    BiasInit::Constant(b) => {
+                        flat.extend(std::iter::repeat_n(b as f32, layer.fan_out))
+                    }
+                    BiasInit::FanInUniform => {
+                        let b = 1.0 / (layer.fan_in.max(1) as f64).sqrt();
+                        flat.extend(Init::Uniform { bound: b }.sample(1, layer.fan_out, rng))
+                    }
+                }
             }
             flat.extend(std::iter::repeat_n(spec.extra_init as f32, spec.extra));
         }

@@ -26,6 +26,8 @@ pub enum Init {
     XavierNormal { gain: f64 },
     /// PyTorch's `nn.Linear` default: `U(-1/sqrt(fan_in), 1/sqrt(fan_in))`.
     TorchDefault,
+    /// `U(-bound, bound)` whatever the fan.
+    Uniform { bound: f64 },
     /// Every entry equal to the value.
     Constant(f64),
 }
@@ -41,6 +43,13 @@ impl Init {
             | Init::XavierNormal { gain } => gain,
             Init::Constant(v) => v,
             Init::TorchDefault => 0.0,
+            Init::Uniform { bound } if bound < 0.0 => {
+                return Err(NnError::InvalidParam {
+                    name: "init",
+                    reason: format!("{self:?}: the bound must be non-negative"),
+                })
+            }
+            Init::Uniform { bound } => bound,
         };
         if g.is_finite() {
             Ok(())
@@ -77,6 +86,7 @@ impl Init {
             Init::XavierUniform { gain } => uniform(gain * (6.0 / (fi + fo)).sqrt(), rng),
             Init::XavierNormal { gain } => normal(gain * (2.0 / (fi + fo)).sqrt(), rng),
             Init::TorchDefault => uniform(1.0 / fi.sqrt(), rng),
+            Init::Uniform { bound } => uniform(bound, rng),
             Init::Constant(v) => vec![v as f32; len],
         }
     }
@@ -204,5 +214,22 @@ mod tests {
         assert!(draw(Init::XavierUniform { gain: 1.0 })
             .iter()
             .all(|x| x.abs() <= b));
+        // U(-b, b): within the bound, variance b^2 / 3.
+        let w = draw(Init::Uniform { bound: 3e-3 });
+        assert!(w.iter().all(|x| x.abs() <= 3e-3));
+        let var = w.iter().map(|x| (*x as f64).powi(2)).sum::<f64>() / w.len() as f64;
+        assert!((var - 3e-6).abs() < 0.1 * 3e-6, "{var}");
+    }
+
+    #[test]
+    fn bad_init_is_an_error() {
+        assert!(Init::Uniform { bound: -1.0 }.check().is_err());
+        assert!(Init::Uniform { bound: f64::NAN }.check().is_err());
+        assert!(Init::XavierUniform {
+            gain: f64::INFINITY
+        }
+        .check()
+        .is_err());
+        assert!(Init::Uniform { bound: 0.0 }.check().is_ok());
     }
 }

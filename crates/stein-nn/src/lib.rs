@@ -54,7 +54,7 @@ pub use ensemble::Ensemble;
 pub use error::{NnError, Result};
 pub use fused::{gemm_flop_count, ForwardTape, InferBuffers};
 pub use init::Init;
-pub use mlp::{Activation, Layout, MlpSpec};
+pub use mlp::{Activation, BiasInit, Layout, MlpSpec};
 pub use optim::{clip_grad_norm_rows, row_norms, Adam, AdamParams, ValidAdamParams};
 pub use replay::{ReplayBuffer, ReplaySample};
 pub use running::RunningMeanStd;

@@ -24,6 +24,19 @@ impl Activation {
     }
 }
 
+/// How a layer's biases start.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum BiasInit {
+    /// Every bias equal to the value (CleanRL's 0).
+    Constant(f64),
+    /// `U(-1/sqrt(fan_in), 1/sqrt(fan_in))`, drawn after the layer's weights
+    /// (PyTorch's `nn.Linear` default; Lillicrap et al. 2016's DDPG). Unlike
+    /// zero biases it breaks the positive homogeneity of a ReLU network at the
+    /// origin: with zero biases `f(c s) = c f(s)` for `c > 0`, so inputs near 0
+    /// map to outputs whose direction depends only on the input's direction.
+    FanInUniform,
+}
+
 /// An MLP: `input -> hidden[0] -> ... -> output`, with `activation` after every
 /// hidden layer and `output_activation` after the last, plus `extra` free
 /// parameters appended to every particle's flat vector (e.g. a state-independent
@@ -39,8 +52,8 @@ pub struct MlpSpec {
     pub hidden_init: Init,
     /// Initialisation of the output layer's weights.
     pub output_init: Init,
-    /// Value of every bias at initialisation.
-    pub bias_init: f64,
+    /// Initialisation of every layer's biases.
+    pub bias_init: BiasInit,
     /// Free parameters after the MLP's (not used by the forward pass).
     pub extra: usize,
     /// Their initial value.
@@ -61,7 +74,7 @@ impl MlpSpec {
                 gain: std::f64::consts::SQRT_2,
             },
             output_init: Init::Orthogonal { gain: 1.0 },
-            bias_init: 0.0,
+            bias_init: BiasInit::Constant(0.0),
             extra: 0,
             extra_init: 0.0,
         }
@@ -86,8 +99,8 @@ impl MlpSpec {
         self
     }
 
-    /// Sets the bias initial value.
-    pub fn bias_init(mut self, b: f64) -> Self {
+    /// Sets the biases' initialisation.
+    pub fn bias_init(mut self, b: BiasInit) -> Self {
         self.bias_init = b;
         self
     }
@@ -112,7 +125,11 @@ impl MlpSpec {
         }
         self.hidden_init.check()?;
         self.output_init.check()?;
-        if !self.bias_init.is_finite() || !self.extra_init.is_finite() {
+        let bias_finite = match self.bias_init {
+            BiasInit::Constant(b) => b.is_finite(),
+            BiasInit::FanInUniform => true,
+        };
+        if !bias_finite || !self.extra_init.is_finite() {
             return Err(NnError::InvalidParam {
                 name: "MlpSpec",
                 reason: "bias_init and extra_init must be finite".into(),

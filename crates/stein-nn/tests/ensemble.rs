@@ -129,3 +129,38 @@ fn particle_views_and_shapes() -> R {
     let _ = D::Minus1;
     Ok(())
 }
+
+#[test]
+fn fan_in_biases_are_drawn_within_their_bound_and_constant_ones_stay() -> R {
+    let dev = Device::Cpu;
+    let base = MlpSpec::new(4, &[16], 3).activation(Activation::Relu);
+    let drawn = Ensemble::new(
+        base.clone().bias_init(BiasInit::FanInUniform),
+        2,
+        &mut ChaCha8Rng::seed_from_u64(4),
+        &dev,
+    )?;
+    for l in &drawn.layout().layers {
+        let bound = 1.0 / (l.fan_in as f32).sqrt();
+        for particle in 0..2 {
+            let p = drawn.particle(particle)?;
+            let b = &p[l.bias..l.bias + l.fan_out];
+            assert!(b.iter().all(|v| v.abs() <= bound), "{b:?} beyond {bound}");
+            // Drawn, not constant: the biases differ from one another.
+            assert!(b.iter().any(|v| (v - b[0]).abs() > 1e-4), "{b:?}");
+        }
+    }
+    let constant = Ensemble::new(
+        base.bias_init(BiasInit::Constant(0.25)),
+        1,
+        &mut ChaCha8Rng::seed_from_u64(4),
+        &dev,
+    )?;
+    let p = constant.particle(0)?;
+    for l in &constant.layout().layers {
+        assert!(p[l.bias..l.bias + l.fan_out].iter().all(|v| *v == 0.25));
+    }
+    let bad = MlpSpec::new(4, &[16], 3).bias_init(BiasInit::Constant(f32::NAN as f64));
+    assert!(Ensemble::new(bad, 1, &mut ChaCha8Rng::seed_from_u64(4), &dev).is_err());
+    Ok(())
+}
