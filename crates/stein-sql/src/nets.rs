@@ -10,7 +10,7 @@
 use candle_core::{Device, Tensor, D};
 use rand::Rng;
 use rand_distr::StandardNormal;
-use stein_nn::{Activation, Adam, Checkpoint, Ensemble, Init, MlpSpec, ReplaySample};
+use stein_nn::{Activation, Adam, BiasInit, Checkpoint, Ensemble, Init, MlpSpec, ReplaySample};
 
 use crate::error::{check_finite, Result, SqlError};
 use crate::params::{QParams, TargetUpdate};
@@ -323,12 +323,18 @@ impl Policy {
         rng: &mut R,
         device: &Device,
     ) -> Result<Self> {
-        let net = Ensemble::new(
-            spec(obs_dim, hidden, act_dim, Activation::Tanh),
-            1,
-            rng,
-            device,
-        )?;
+        // PyTorch's nn.Linear default, weights and biases U(+-1/sqrt(fan_in)),
+        // as in Fujimoto et al.'s reference DDPG (the TD3 paper's) and in
+        // Lillicrap et al. 2016's hidden layers. Not the Q network's Xavier
+        // weights with zero biases: a ReLU network without biases is
+        // positively homogeneous, f(c s) = c f(s), so its initial mu(s) at
+        // states near the multigoal origin pointed wherever s pointed, nearby
+        // starts headed to different goals from the first episode, and the
+        // actor learned to split them between goals (docs/stein-sql.md).
+        let spec = spec(obs_dim, hidden, act_dim, Activation::Tanh)
+            .init(Init::TorchDefault, Init::TorchDefault)
+            .bias_init(BiasInit::FanInUniform);
+        let net = Ensemble::new(spec, 1, rng, device)?;
         Ok(Policy {
             net,
             obs_dim,

@@ -389,3 +389,60 @@ fn discrete_envs_and_mismatched_resumes_are_errors() -> Result<()> {
     ));
     Ok(())
 }
+
+/// DDPG's initial actor heads one way from every start near the origin: with
+/// biases drawn (PyTorch's default), `mu` is smooth there, `mu(s) ~ mu(0)`;
+/// a ReLU actor without biases is positively homogeneous and sends each start
+/// where its direction points (the multigoal split of docs/stein-sql.md).
+#[test]
+fn ddpg_actor_starts_with_one_heading_near_the_origin() -> Result<()> {
+    let cos = |a: &[f32], b: &[f32]| {
+        let dot: f32 = a.iter().zip(b).map(|(x, y)| x * y).sum();
+        let norm = |v: &[f32]| v.iter().map(|x| x * x).sum::<f32>().sqrt();
+        dot / (norm(a) * norm(b))
+    };
+    let mut worst = f32::INFINITY;
+    for seed in 0..10 {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let actor = Policy::deterministic(2, 2, &[100, 100], &mut rng, &Device::Cpu)?;
+        // Eight starts at distance 0.1 (the multigoal start's standard
+        // deviation) around the origin, and the origin itself.
+        let mut obs = vec![0.0f32, 0.0];
+        for k in 0..8 {
+            let t = k as f32 * std::f32::consts::FRAC_PI_4;
+            obs.extend([0.1 * t.cos(), 0.1 * t.sin()]);
+        }
+        let mu = actor
+            .actions(&obs, 1, &mut rng, false)?
+            .flatten_all()?
+            .to_vec1::<f32>()?;
+        for k in 1..9 {
+            worst = worst.min(cos(&mu[0..2], &mu[2 * k..2 * k + 2]));
+        }
+    }
+    assert!(worst > 0.8, "an initial heading turned by acos({worst})");
+    // The same actor without biases (Xavier, as the Q network) turns with s.
+    let mut zero_bias_worst = f32::INFINITY;
+    for seed in 0..10 {
+        let spec = stein_nn::MlpSpec::new(2, &[100, 100], 2)
+            .activation(stein_nn::Activation::Relu)
+            .output_activation(stein_nn::Activation::Tanh)
+            .init(
+                stein_nn::Init::XavierUniform { gain: 1.0 },
+                stein_nn::Init::XavierUniform { gain: 1.0 },
+            );
+        let net = Ensemble::new(spec, 1, &mut ChaCha8Rng::seed_from_u64(seed), &Device::Cpu)?;
+        let mut obs = Vec::new();
+        for k in 0..8 {
+            let t = k as f32 * std::f32::consts::FRAC_PI_4;
+            obs.extend([0.1 * t.cos(), 0.1 * t.sin()]);
+        }
+        let x = Tensor::from_vec(obs, (1, 8, 2), &Device::Cpu)?;
+        let mu = net.forward(&x)?.flatten_all()?.to_vec1::<f32>()?;
+        for k in 1..8 {
+            zero_bias_worst = zero_bias_worst.min(cos(&mu[0..2], &mu[2 * k..2 * k + 2]));
+        }
+    }
+    assert!(zero_bias_worst < 0.0, "{zero_bias_worst}");
+    Ok(())
+}
