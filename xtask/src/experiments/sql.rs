@@ -11,7 +11,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use stein_envs::tasks::multigoal::{goal_at, goal_cost, GOALS};
 use stein_sql::{
-    train, Ddpg, DdpgParams, EvalOptions, RunConfig, Sql, SqlParams, TargetUpdate, TrainReport,
+    evaluate, train, Ddpg, DdpgParams, EvalOptions, Learner, RunConfig, Sql, SqlParams,
+    TargetUpdate, TrainReport,
 };
 
 /// The experiments of this family.
@@ -80,6 +81,43 @@ struct GoalCell {
     /// Sampled (SQL) or chosen (DDPG) actions at each of [`Q_STATES`].
     actions: Vec<Vec<f32>>,
     updates: u64,
+    /// Shares of [`SHARE_ROLLOUTS`] further rollouts ending at each goal, then
+    /// the share that timed out.
+    goal_shares: [f64; 5],
+}
+
+/// The final evaluation's rollouts from the origin (the paper's diagnostic).
+const EVAL_ROLLOUTS: usize = 10;
+
+/// Rollouts behind [`GoalCell::goal_shares`].
+const SHARE_ROLLOUTS: usize = 200;
+
+/// The shares of `SHARE_ROLLOUTS` evaluation rollouts (the final evaluation's
+/// protocol, on other reset seeds) that end at each goal, and the timeouts.
+fn goal_shares<L: Learner>(learner: &L, seed: u64, rng: &mut ChaCha8Rng) -> Result<[f64; 5]> {
+    let mut opts = multigoal_config(1, seed).eval;
+    opts.episodes = SHARE_ROLLOUTS;
+    opts.seed = 3_000_000 + 7919 * seed;
+    opts.record_paths = false;
+    let episodes = evaluate(learner, "MultiGoal-v0", &opts, rng).map_err(sql_err)?;
+    let mut shares = [0.0; 5];
+    for e in &episodes {
+        let goal = e
+            .terminated
+            .then(|| goal_at([e.final_state[0], e.final_state[1]]))
+            .flatten();
+        shares[goal.unwrap_or(4)] += 1.0 / SHARE_ROLLOUTS as f64;
+    }
+    Ok(shares)
+}
+
+/// The expected number of distinct goals reached by `draws` rollouts when each
+/// ends at goal `g` with probability `shares[g]`: `sum_g 1 - (1 - p_g)^draws`.
+fn expected_goals(shares: &[f64; 5], draws: usize) -> f64 {
+    shares[..4]
+        .iter()
+        .map(|p| 1.0 - (1.0 - p).powi(draws as i32))
+        .sum()
 }
 
 /// The cell of a trained learner: goals from the final evaluation, `Q` on the
@@ -87,6 +125,7 @@ struct GoalCell {
 fn goal_cell(
     critic: &stein_sql::Critic,
     report: &TrainReport,
+    goal_shares: [f64; 5],
     mut actions_at: impl FnMut(&[f32]) -> Result<Vec<f32>>,
 ) -> Result<GoalCell> {
     let mut counts = [0usize; 4];
@@ -121,13 +160,14 @@ fn goal_cell(
         q_grids,
         actions,
         updates: report.updates,
+        goal_shares,
     })
 }
 
 fn multigoal_config(steps: usize, seed: u64) -> RunConfig {
     let mut cfg = RunConfig::new("MultiGoal-v0", steps, seed);
     cfg.eval = EvalOptions {
-        episodes: 10,
+        episodes: EVAL_ROLLOUTS,
         seed: 1_000_000 + 7919 * seed,
         // Rollouts from the origin as the env starts them, s0 ~ N(0, 0.1^2 I)
         // (as the authors' evaluation): a deterministic actor can still only
@@ -174,7 +214,8 @@ fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
     let sql_cells = ctx.over_seeds_in(&seeds, |seed, rng| {
         let cfg = multigoal_config(steps, seed);
         let (learner, report) = run_sql(&sql, &cfg, rng)?;
-        let cell = goal_cell(learner.critic(), &report, |s| {
+        let shares = goal_shares(&learner, seed, rng)?;
+        let cell = goal_cell(learner.critic(), &report, shares, |s| {
             learner.sample_actions(s, Q_SAMPLES, rng).map_err(sql_err)
         })?;
         ctx.progress.inc(1);
@@ -185,7 +226,8 @@ fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
         let valid = ddpg.check().map_err(sql_err)?;
         let mut learner = Ddpg::new(2, 2, &valid, rng, &Device::Cpu).map_err(sql_err)?;
         let report = train(&mut learner, &cfg, rng).map_err(sql_err)?;
-        let cell = goal_cell(learner.critic(), &report, |s| {
+        let shares = goal_shares(&learner, seed, rng)?;
+        let cell = goal_cell(learner.critic(), &report, shares, |s| {
             learner.action(s, false, rng).map_err(sql_err)
         })?;
         ctx.progress.inc(1);
@@ -201,12 +243,20 @@ fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
         "goal_2",
         "goal_3",
         "mean_return",
+        "share_0",
+        "share_1",
+        "share_2",
+        "share_3",
+        "share_timeout",
+        "expected_goals",
     ]);
     for (m, cells) in [&sql_cells, &ddpg_cells].iter().enumerate() {
         for (seed, c) in seeds.iter().zip(cells.iter()) {
             let mut row = vec![m as f64, seed as f64, c.goals_reached as f64];
             row.extend(c.goal_counts.iter().map(|v| *v as f64));
             row.push(c.mean_return);
+            row.extend(c.goal_shares);
+            row.push(expected_goals(&c.goal_shares, EVAL_ROLLOUTS));
             table.push(row);
         }
     }
@@ -239,6 +289,41 @@ fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
         .paper(1.0)
         .at_most(1.5, "issue 6"),
     );
+    let expected = |cells: &[GoalCell]| {
+        cells
+            .iter()
+            .map(|c| expected_goals(&c.goal_shares, EVAL_ROLLOUTS))
+            .collect::<Vec<_>>()
+    };
+    for (name, cells, who) in [
+        ("sql_expected_goals", &sql_cells, "SQL"),
+        ("ddpg_expected_goals", &ddpg_cells, "DDPG"),
+    ] {
+        let about = format!(
+            "{who}: the expected number of distinct goals 10 rollouts reach, sum_g 1 - (1 - p_g)^10 with p_g the share of \
+             {SHARE_ROLLOUTS} further rollouts (same protocol, other reset seeds) ending at goal g; the goals_reached count \
+             without its draw-to-draw noise (a perfectly even split with no timeouts gives 3.775), mean over seeds"
+        );
+        out.metrics
+            .push(Metric::over_seeds(name, &expected(cells), &about));
+    }
+    for (who, cells) in [("SQL", &sql_cells), ("DDPG", &ddpg_cells)] {
+        for (seed, c) in seeds.iter().zip(cells.iter()) {
+            let pct: Vec<String> = c
+                .goal_shares
+                .iter()
+                .map(|p| format!("{:.0}", 100.0 * p))
+                .collect();
+            out.notes.push(format!(
+                "seed {seed}, {who}: goals of the 10 rollouts {:?} ({} reached); % of {SHARE_ROLLOUTS} rollouts per goal \
+                 (5, 0) (-5, 0) (0, 5) (0, -5) and timed out: {}; expected goals in 10: {:.2}",
+                c.goal_counts,
+                c.goals_reached,
+                pct.join(" / "),
+                expected_goals(&c.goal_shares, EVAL_ROLLOUTS)
+            ));
+        }
+    }
     out.metrics.push(Metric::over_seeds(
         "sql_eval_return",
         &returns(&sql_cells),
