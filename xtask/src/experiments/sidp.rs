@@ -436,7 +436,15 @@ struct MazeCell {
     particle_routes: Vec<Vec<String>>,
     /// `[method][particle]`: the deterministic path, `[x, y]` per step.
     paths: Vec<Vec<Vec<[f64; 2]>>>,
+    /// `[method][particle]`: the particle's route every [`TRACE_EVERY`]
+    /// iterations (see [`route_char`]), the diagnostic of how routes form.
+    route_trace: Vec<Vec<String>>,
+    /// `[method][trace point]`: the mean off-diagonal kernel value then.
+    kernel_trace: Vec<Vec<f64>>,
 }
+
+/// Iterations between two points of a cell's route trace.
+const TRACE_EVERY: usize = 5;
 
 struct MazeScale {
     particles: usize,
@@ -454,6 +462,41 @@ fn route_name(r: Route) -> &'static str {
         Route::Lower => "lower",
         Route::None => "none",
     }
+}
+
+/// One character per route for the traces: `U`/`L` reach the goal by the
+/// upper/lower route, `u`/`l` get past the block by it without reaching the
+/// goal, `.` never get past.
+fn route_char(path: &[[f64; 2]]) -> char {
+    let arrived = path.last().is_some_and(|&e| at_goal(e));
+    match (route_past_block(path), arrived) {
+        (Route::Upper, true) => 'U',
+        (Route::Upper, false) => 'u',
+        (Route::Lower, true) => 'L',
+        (Route::Lower, false) => 'l',
+        (Route::None, _) => '.',
+    }
+}
+
+/// Trains `svpg` for `iterations`, recording every particle's route and the
+/// mean kernel value every [`TRACE_EVERY`] iterations.
+fn train_traced<E: stein_pg::PolicyGradient, R: stein_svpg::Repulsion>(
+    svpg: &mut Svpg<E, R>,
+    iterations: usize,
+    path_seed: u64,
+) -> Result<(Vec<String>, Vec<f64>)> {
+    let mut routes = vec![String::new(); svpg.agent().n()];
+    let mut kernel = Vec::new();
+    for it in 0..iterations {
+        let stats = svpg.step().map_err(err("stein-svpg"))?;
+        if (it + 1) % TRACE_EVERY == 0 {
+            for (r, q) in routes.iter_mut().zip(maze_paths(svpg.agent(), path_seed)?) {
+                r.push(route_char(&q));
+            }
+            kernel.push(stats.mean_kernel);
+        }
+    }
+    Ok((routes, kernel))
 }
 
 fn distinct(routes: impl Iterator<Item = Route>) -> usize {
@@ -538,6 +581,8 @@ fn maze_cell(seed: u64, rng: &mut rand_chacha::ChaCha8Rng, s: &MazeScale) -> Res
         at_goal: Vec::new(),
         particle_routes: Vec::new(),
         paths: Vec::new(),
+        route_trace: Vec::new(),
+        kernel_trace: Vec::new(),
     };
     // One initial policy shared by every particle (plus a 1e-3 jitter, so the
     // RBF's median bandwidth is defined): Independent agents then share its
@@ -546,14 +591,22 @@ fn maze_cell(seed: u64, rng: &mut rand_chacha::ChaCha8Rng, s: &MazeScale) -> Res
     let jitter_seed: u64 = rng.random();
     // The estimator of all three: PPO (the SIDP paper's base algorithm) with
     // stein-pg's defaults (CleanRL's: 4 epochs of 4 minibatches, clip 0.2,
-    // GAE 0.95, entropy 0.01, advantages standardised).
-    let ppo = stein_pg::PpoParams::default()
-        .check()
-        .map_err(err("stein-pg"))?;
+    // GAE 0.95, advantages standardised) but no entropy bonus, as the SIDP
+    // paper's PPO and CleanRL's continuous-action PPO. The default 0.01 (for
+    // discrete actions) kept the std near 1, and the final deterministic
+    // paths of some particles stalled at a fixed point of the mean short of
+    // the goal (docs/stein-sidp.md).
+    let ppo = stein_pg::PpoParams {
+        ent_coef: 0.0,
+        ..Default::default()
+    }
+    .check()
+    .map_err(err("stein-pg"))?;
     for method in MAZE_METHODS {
         let p = maze_params(method, s);
         let params = p.check().map_err(err("stein-svpg"))?;
-        let agent = if method == "svpg_js" {
+        let path_seed = 7_000 + seed;
+        let (trace, agent) = if method == "svpg_js" {
             let js = JsParams {
                 steps: s.js_steps,
                 batch: s.js_batch,
@@ -578,16 +631,22 @@ fn maze_cell(seed: u64, rng: &mut rand_chacha::ChaCha8Rng, s: &MazeScale) -> Res
             let mut svpg = Svpg::with_repulsion(MAZE, &params, ppo.clone(), rep, seed)
                 .map_err(err("stein-svpg"))?;
             shared_init(svpg.agent(), init_seed, jitter_seed)?;
-            svpg.run(s.iterations, None).map_err(err("stein-svpg"))?;
-            svpg.agent().clone()
+            (
+                train_traced(&mut svpg, s.iterations, path_seed)?,
+                svpg.agent().clone(),
+            )
         } else {
             let mut svpg =
                 Svpg::new(MAZE, &params, ppo.clone(), seed).map_err(err("stein-svpg"))?;
             shared_init(svpg.agent(), init_seed, jitter_seed)?;
-            svpg.run(s.iterations, None).map_err(err("stein-svpg"))?;
-            svpg.agent().clone()
+            (
+                train_traced(&mut svpg, s.iterations, path_seed)?,
+                svpg.agent().clone(),
+            )
         };
-        let paths = maze_paths(&agent, 7_000 + seed)?;
+        cell.route_trace.push(trace.0);
+        cell.kernel_trace.push(trace.1);
+        let paths = maze_paths(&agent, path_seed)?;
         let past: Vec<Route> = paths.iter().map(|q| route_past_block(q)).collect();
         let goal: Vec<Route> = paths.iter().map(|q| goal_route(q)).collect();
         cell.routes.push(distinct(past.iter().copied()));
@@ -727,6 +786,24 @@ fn maze(ctx: &RunCtx) -> Result<Outcome> {
                 .push(format!("seed {s}, {m}: {}", c.particle_routes[k].join(" ")));
         }
     }
+    out.notes.push(format!(
+        "Route traces: each particle's deterministic route every {TRACE_EVERY} iterations (U/L: reaches the goal by \
+         the upper/lower route; u/l: gets past the block by it without reaching the goal; .: never gets past), then \
+         the mean off-diagonal kernel value at the same points (SVPG methods)."
+    ));
+    for (s, c) in seed_set.iter().zip(&cells) {
+        for (k, m) in MAZE_METHODS.iter().enumerate() {
+            let mut line = format!("trace seed {s}, {m}: {}", c.route_trace[k].join(" "));
+            if *m != "independent" {
+                let ks: Vec<String> = c.kernel_trace[k]
+                    .iter()
+                    .map(|v| format!("{v:.2}"))
+                    .collect();
+                line.push_str(&format!("; kernel {}", ks.join(" ")));
+            }
+            out.notes.push(line);
+        }
+    }
     let file = "maze_paths.png";
     let text = maze_plot(&ctx.path(file), &cells, seed_set.as_slice())?;
     if !text {
@@ -742,7 +819,7 @@ fn maze(ctx: &RunCtx) -> Result<Outcome> {
     out.config("js_density_batch", scale.js_batch);
     out.config("seeds", seeds);
     out.notes.push(format!(
-        "{n} particles, PPO (stein-pg's defaults: 4 epochs x 4 minibatches, clip 0.2, GAE 0.95, entropy 0.01) over {} fresh \
+        "{n} particles, PPO (stein-pg's defaults: 4 epochs x 4 minibatches, clip 0.2, GAE 0.95; no entropy bonus) over {} fresh \
          100-step episodes each per iteration, {} iterations, alpha 10 (the paper's), Adam 3e-3, each particle's policy \
          gradient clipped to norm 0.5, 32-32 tanh, the Gaussian mean squashed by tanh into [-1, 1], initial log-std 0; all particles of a seed start from one shared initial \
          policy (plus a 1e-3 jitter). SVPG-JS: T 0.5, omega annealed linearly from 1 to 0 over the first {} iterations, then \
