@@ -401,17 +401,20 @@ fn ddpg_actor_starts_with_one_heading_near_the_origin() -> Result<()> {
         let norm = |v: &[f32]| v.iter().map(|x| x * x).sum::<f32>().sqrt();
         dot / (norm(a) * norm(b))
     };
+    // Eight starts at distance 0.1 (the multigoal start's standard deviation)
+    // around the origin.
+    let ring: Vec<f32> = (0..8)
+        .flat_map(|k| {
+            let t = k as f32 * std::f32::consts::FRAC_PI_4;
+            [0.1 * t.cos(), 0.1 * t.sin()]
+        })
+        .collect();
     let mut worst = f32::INFINITY;
     for seed in 0..10 {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let actor = Policy::deterministic(2, 2, &[100, 100], &mut rng, &Device::Cpu)?;
-        // Eight starts at distance 0.1 (the multigoal start's standard
-        // deviation) around the origin, and the origin itself.
-        let mut obs = vec![0.0f32, 0.0];
-        for k in 0..8 {
-            let t = k as f32 * std::f32::consts::FRAC_PI_4;
-            obs.extend([0.1 * t.cos(), 0.1 * t.sin()]);
-        }
+        // The origin, then the ring.
+        let obs: Vec<f32> = [0.0, 0.0].into_iter().chain(ring.iter().copied()).collect();
         let mu = actor
             .actions(&obs, 1, &mut rng, false)?
             .flatten_all()?
@@ -432,12 +435,7 @@ fn ddpg_actor_starts_with_one_heading_near_the_origin() -> Result<()> {
                 stein_nn::Init::XavierUniform { gain: 1.0 },
             );
         let net = Ensemble::new(spec, 1, &mut ChaCha8Rng::seed_from_u64(seed), &Device::Cpu)?;
-        let mut obs = Vec::new();
-        for k in 0..8 {
-            let t = k as f32 * std::f32::consts::FRAC_PI_4;
-            obs.extend([0.1 * t.cos(), 0.1 * t.sin()]);
-        }
-        let x = Tensor::from_vec(obs, (1, 8, 2), &Device::Cpu)?;
+        let x = Tensor::from_vec(ring.clone(), (1, 8, 2), &Device::Cpu)?;
         let mu = net.forward(&x)?.flatten_all()?.to_vec1::<f32>()?;
         for k in 1..8 {
             zero_bias_worst = zero_bias_worst.min(cos(&mu[0..2], &mu[2 * k..2 * k + 2]));

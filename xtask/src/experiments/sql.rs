@@ -102,13 +102,16 @@ fn goal_shares<L: Learner>(learner: &L, seed: u64, rng: &mut ChaCha8Rng) -> Resu
     let episodes = evaluate(learner, "MultiGoal-v0", &opts, rng).map_err(sql_err)?;
     let mut shares = [0.0; 5];
     for e in &episodes {
-        let goal = e
-            .terminated
-            .then(|| goal_at([e.final_state[0], e.final_state[1]]))
-            .flatten();
-        shares[goal.unwrap_or(4)] += 1.0 / SHARE_ROLLOUTS as f64;
+        shares[episode_goal(e).unwrap_or(4)] += 1.0 / SHARE_ROLLOUTS as f64;
     }
     Ok(shares)
+}
+
+/// The goal an evaluation episode ended at (None: it timed out).
+fn episode_goal(e: &stein_sql::EvalEpisode) -> Option<usize> {
+    e.terminated
+        .then(|| goal_at([e.final_state[0], e.final_state[1]]))
+        .flatten()
 }
 
 /// The expected number of distinct goals reached by `draws` rollouts when each
@@ -129,12 +132,8 @@ fn goal_cell(
     mut actions_at: impl FnMut(&[f32]) -> Result<Vec<f32>>,
 ) -> Result<GoalCell> {
     let mut counts = [0usize; 4];
-    for e in &report.final_eval {
-        if e.terminated {
-            if let Some(g) = goal_at([e.final_state[0], e.final_state[1]]) {
-                counts[g] += 1;
-            }
-        }
+    for g in report.final_eval.iter().filter_map(episode_goal) {
+        counts[g] += 1;
     }
     let grid: Vec<f32> = (0..Q_GRID)
         .map(|i| -1.0 + 2.0 * i as f32 / (Q_GRID - 1) as f32)
@@ -295,14 +294,16 @@ fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
             .map(|c| expected_goals(&c.goal_shares, EVAL_ROLLOUTS))
             .collect::<Vec<_>>()
     };
+    let even = expected_goals(&[0.25, 0.25, 0.25, 0.25, 0.0], EVAL_ROLLOUTS);
     for (name, cells, who) in [
         ("sql_expected_goals", &sql_cells, "SQL"),
         ("ddpg_expected_goals", &ddpg_cells, "DDPG"),
     ] {
         let about = format!(
-            "{who}: the expected number of distinct goals 10 rollouts reach, sum_g 1 - (1 - p_g)^10 with p_g the share of \
-             {SHARE_ROLLOUTS} further rollouts (same protocol, other reset seeds) ending at goal g; the goals_reached count \
-             without its draw-to-draw noise (a perfectly even split with no timeouts gives 3.775), mean over seeds"
+            "{who}: the expected number of distinct goals {EVAL_ROLLOUTS} rollouts reach, sum_g 1 - (1 - p_g)^{EVAL_ROLLOUTS} \
+             with p_g the share of {SHARE_ROLLOUTS} further rollouts (same protocol, other reset seeds) ending at goal g; the \
+             goals_reached count without its draw-to-draw noise (a perfectly even split with no timeouts gives {even:.3}), \
+             mean over seeds"
         );
         out.metrics
             .push(Metric::over_seeds(name, &expected(cells), &about));
@@ -315,8 +316,8 @@ fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
                 .map(|p| format!("{:.0}", 100.0 * p))
                 .collect();
             out.notes.push(format!(
-                "seed {seed}, {who}: goals of the 10 rollouts {:?} ({} reached); % of {SHARE_ROLLOUTS} rollouts per goal \
-                 (5, 0) (-5, 0) (0, 5) (0, -5) and timed out: {}; expected goals in 10: {:.2}",
+                "seed {seed}, {who}: goals of the {EVAL_ROLLOUTS} rollouts {:?} ({} reached); % of {SHARE_ROLLOUTS} rollouts \
+                 per goal (5, 0) (-5, 0) (0, 5) (0, -5) and timed out: {}; expected goals in {EVAL_ROLLOUTS}: {:.2}",
                 c.goal_counts,
                 c.goals_reached,
                 pct.join(" / "),
