@@ -167,39 +167,108 @@ fn feedback_controller_balances_both_tasks() {
     assert!(env.state()[2].abs() > 1.0);
 }
 
+/// The discrete-time LQR gain of the swing-up model about upright rest, from
+/// a central-difference linearisation of one env step and the Riccati
+/// recursion (one input, so its inverse is a division).
+fn lqr_gain(q: [f64; 4], r: f64) -> [f64; 4] {
+    let eps = 1e-6;
+    let mut a = [[0.0; 4]; 4];
+    for j in 0..4 {
+        let (mut up, mut down) = ([0.0; 4], [0.0; 4]);
+        up[j] = eps;
+        down[j] = -eps;
+        let (fu, fd) = (integrate(&up, 0.0, cp::DT), integrate(&down, 0.0, cp::DT));
+        for i in 0..4 {
+            a[i][j] = (fu[i] - fd[i]) / (2.0 * eps);
+        }
+    }
+    let (bu, bd) = (
+        integrate(&[0.0; 4], eps, cp::DT),
+        integrate(&[0.0; 4], -eps, cp::DT),
+    );
+    let b: [f64; 4] = std::array::from_fn(|i| (bu[i] - bd[i]) / (2.0 * eps));
+    let mut p = [[0.0; 4]; 4];
+    for i in 0..4 {
+        p[i][i] = q[i];
+    }
+    let mut k = [0.0; 4];
+    for _ in 0..2000 {
+        // pa = P A, pb = P b
+        let pa: [[f64; 4]; 4] = std::array::from_fn(|i| {
+            std::array::from_fn(|j| (0..4).map(|m| p[i][m] * a[m][j]).sum())
+        });
+        let pb: [f64; 4] = std::array::from_fn(|i| (0..4).map(|m| p[i][m] * b[m]).sum());
+        let s = r + (0..4).map(|i| b[i] * pb[i]).sum::<f64>();
+        // K = (r + b'Pb)^-1 b'PA
+        k = std::array::from_fn(|j| (0..4).map(|i| b[i] * pa[i][j]).sum::<f64>() / s);
+        // P = Q + A'PA - A'Pb K
+        let apb: [f64; 4] = std::array::from_fn(|i| (0..4).map(|m| a[m][i] * pb[m]).sum());
+        p = std::array::from_fn(|i| {
+            std::array::from_fn(|j| {
+                let apa: f64 = (0..4).map(|m| a[m][i] * pa[m][j]).sum();
+                (if i == j { q[i] } else { 0.0 }) + apa - apb[i] * k[j]
+            })
+        });
+    }
+    k
+}
+
 #[test]
-fn energy_pumping_swings_up_then_feedback_catches() {
+fn energy_pumping_swings_up_then_lqr_holds_near_the_papers_best() {
     // Astrom-Furuta style: push the cart so that the pole's energy rises to
-    // the upright energy, then hand over to the balance controller near the top.
+    // the upright energy (keeping the cart near the centre), then hand over to
+    // an LQR balance controller near the top. On 19 of 20 fresh resets this
+    // hand-written controller scores 426 to 466 of the 500 a perfect one could:
+    // the SVPG paper's best swing-up return (436.8, Liu et al. 2017, Table 1)
+    // is within this model's reach, so a learner far below it is the
+    // learner's shortfall, not the model's (docs/stein-svpg.md).
     let (m, l, i, g) = (cp::POLE_MASS, cp::POLE_COM, cp::POLE_INERTIA, cp::GRAVITY);
     let pi = std::f64::consts::PI;
-    let mut best = 0;
-    for seed in 0..3 {
+    let k = lqr_gain([1.0, 1.0, 10.0, 1.0], 0.01);
+    let mut returns = Vec::new();
+    for seed in 0..20 {
         let mut env = Cartpole::swingup();
         env.reset(Some(seed)).unwrap();
-        let mut upright_steps = 0;
+        let mut ret = 0.0;
         for _ in 0..cp::CARTPOLE_HORIZON {
             let s = env.state();
             let th = (s[2] + pi).rem_euclid(2.0 * pi) - pi;
-            let a = if th.abs() < 0.3 {
-                balance_action(&[s[0], s[1], th, s[3]])
+            let force = if th.cos() > 0.8 {
+                -(k[0] * s[0] + k[1] * s[1] + k[2] * th + k[3] * s[3])
             } else {
                 let e = 0.5 * (m * l * l + i) * s[3] * s[3] + m * g * l * (th.cos() - 1.0);
-                let pump = -e * s[3] * th.cos();
-                (20.0 * pump - 0.3 * s[0] - 0.3 * s[1]).clamp(-1.0, 1.0) as f32
+                -30.0 * e * s[3] * th.cos() - 3.0 * s[0] - 6.0 * s[1]
             };
+            let a = (force / cp::FORCE_MAX).clamp(-1.0, 1.0) as f32;
             let t = env.step(Action::Continuous(&[a])).unwrap();
+            ret += t.reward;
             if t.terminated {
                 break;
             }
-            if t.reward > 0.95 {
-                upright_steps += 1;
-            }
         }
-        best = best.max(upright_steps);
+        returns.push(ret);
     }
-    // From hanging, the pole is brought up and held near upright for a
-    // substantial part of the episode (this simple controller is not tuned
-    // to hold it for the whole episode).
-    assert!(best > 120, "upright for {best} steps");
+    // A start that drives the cart off the track costs -100 (one of these 20
+    // does): the claim is about what the model allows, so count the starts.
+    let above = returns.iter().filter(|&&r| r > 425.0).count();
+    assert!(above >= 18, "returns {returns:?}");
+    // Without the pumping the pole never comes up: the LQR alone from hanging.
+    let mut env = Cartpole::swingup();
+    env.reset(Some(0)).unwrap();
+    let mut upright = 0;
+    for _ in 0..cp::CARTPOLE_HORIZON {
+        let s = env.state();
+        let th = (s[2] + pi).rem_euclid(2.0 * pi) - pi;
+        let f = -(k[0] * s[0] + k[1] * s[1] + k[2] * th + k[3] * s[3]);
+        let t = env
+            .step(Action::Continuous(&[
+                (f / cp::FORCE_MAX).clamp(-1.0, 1.0) as f32
+            ]))
+            .unwrap();
+        upright += usize::from(t.reward > 0.95);
+        if t.terminated {
+            break;
+        }
+    }
+    assert!(upright < 100, "upright for {upright} steps without pumping");
 }
