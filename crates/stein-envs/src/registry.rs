@@ -11,10 +11,12 @@ use crate::tasks::cartpole_swingup::CARTPOLE_HORIZON;
 use crate::tasks::double_pendulum::DOUBLE_PENDULUM_HORIZON;
 use crate::tasks::hopper::HOPPER_HORIZON;
 use crate::tasks::maze::MAZE_HORIZON;
+use crate::tasks::mountain_car::MOUNTAIN_CAR_HORIZON;
 use crate::tasks::multigoal::MULTIGOAL_HORIZON;
 use crate::tasks::swimmer::SWIMMER_HORIZON;
 use crate::tasks::{
-    Cartpole, DoublePendulum, Hopper, MazeReward, MultiGoal, Swimmer, TwoRouteMaze,
+    Cartpole, DoublePendulum, Hopper, MazeReward, MultiGoal, RllabMountainCar, Swimmer,
+    TwoRouteMaze,
 };
 use crate::wrappers::TimeLimit;
 
@@ -71,6 +73,9 @@ pub static REGISTRY: &[EnvSpec] = &[
     }),
     EnvSpec::new("RllabCartpole-v0", Some(CARTPOLE_HORIZON), || {
         Box::new(Cartpole::balance())
+    }),
+    EnvSpec::new("RllabMountainCar-v0", Some(MOUNTAIN_CAR_HORIZON), || {
+        Box::new(RllabMountainCar::new())
     }),
     EnvSpec::new(
         "RllabDoublePendulum-v0",

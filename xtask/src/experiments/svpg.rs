@@ -33,7 +33,7 @@ pub fn experiments() -> Vec<Experiment> {
         },
         Experiment {
             name: "svpg-easy",
-            description: "SVPG-A2C and Independent-A2C on rllab cartpole balancing and MountainCarContinuous-v0: iterations to solve",
+            description: "SVPG-A2C and Independent-A2C on rllab cartpole balancing and rllab mountain car: iterations to solve",
             paper: "Liu et al. 2017, section 5: the easy tasks are solved in about 20 iterations by nearly all methods",
             run: easy,
         },
@@ -89,8 +89,8 @@ const BALANCE: Task = Task {
 };
 const MOUNTAIN_CAR: Task = Task {
     key: "mountaincar",
-    env: "MountainCarContinuous-v0",
-    horizon: 999,
+    env: "RllabMountainCar-v0",
+    horizon: 500,
 };
 
 /// How large a run is.
@@ -521,22 +521,38 @@ fn alpha_sweep(ctx: &RunCtx) -> Result<Outcome> {
     Ok(out)
 }
 
+/// Adam's step on the easy tasks: the SVPG authors' released code uses 5e-3
+/// for cartpole balancing and mountain car (as for every rllab task it runs).
+/// At 1e-3 balancing takes far longer than the paper's "about 20 iterations":
+/// the best agent's training return was 650 of 5000 after 60 iterations at
+/// the paper's scale (seed 100), against 4999 after 32 at 5e-3.
+const EASY_LR: f64 = 5e-3;
+
 fn easy(ctx: &RunCtx) -> Result<Outcome> {
     let scale = ctx.profile.pick(
+        // A scale model of the paper's run: half its agents, a quarter of its
+        // episodes per agent, 60 iterations.
         Scale {
-            agents: 4,
-            envs_per_agent: 3,
-            iterations: 20,
-            ..QUICK
+            agents: 8,
+            envs_per_agent: 5,
+            iterations: 60,
+            test_episodes: 3,
+            policy_lr: EASY_LR,
         },
+        // The paper's 16 agents x 10,000 samples; the authors' code runs the
+        // easy tasks for 100 iterations.
         Scale {
             iterations: 100,
+            policy_lr: EASY_LR,
             ..PAPER
         },
     );
     // Solved: rllab balancing's 95% of its 10-per-step maximum over 500 steps;
-    // Gymnasium's 90 for MountainCarContinuous.
-    let tasks = [(BALANCE, 0.95 * 10.0 * 500.0), (MOUNTAIN_CAR, 90.0)];
+    // -100 on rllab mountain car, where an episode that never reaches the goal
+    // scores about -440 and pushing along the velocity reaches it for -32 to
+    // -54 (stein-envs' tests), so a mean above -100 needs the goal in nearly
+    // every episode.
+    let tasks = [(BALANCE, 0.95 * 10.0 * 500.0), (MOUNTAIN_CAR, -100.0)];
     let methods = [Method::Independent, Method::Svpg];
     let mut grid = Vec::new();
     for (task, target) in tasks {
@@ -569,15 +585,18 @@ fn easy(ctx: &RunCtx) -> Result<Outcome> {
         let frac =
             solved.iter().filter(|s| s.is_some()).count() as f64 / solved.len().max(1) as f64;
         let iters: Vec<f64> = solved.iter().filter_map(|s| s.map(|v| v as f64)).collect();
-        out.metrics.push(Metric::new(
-            &format!("{config}_solved"),
-            frac,
-            &format!(
-                "{} A2C on {}: share of seeds whose best agent reached {target} within the run",
-                method.name(),
-                task.env
-            ),
-        ));
+        out.metrics.push(
+            Metric::new(
+                &format!("{config}_solved"),
+                frac,
+                &format!(
+                    "{} A2C on {}: share of seeds whose best agent reached {target} within the run",
+                    method.name(),
+                    task.env
+                ),
+            )
+            .at_least(1.0, "issue 14: every seed solves"),
+        );
         out.metrics.push(
             Metric::new(
                 &format!("{config}_iterations"),
@@ -590,8 +609,9 @@ fn easy(ctx: &RunCtx) -> Result<Outcome> {
     out.table = table;
     scale.config(&mut out);
     out.notes.push(
-        "Targets: 4750 on rllab balancing (95% of 10 per step over 500 steps), 90 on MountainCarContinuous-v0 \
-         (Gymnasium's threshold; the paper used rllab's mountain car). metrics.csv's `config` column indexes \
+        "Targets: 4750 on rllab balancing (95% of 10 per step over 500 steps), -100 on rllab mountain car \
+         (an episode that never reaches the goal scores about -440). Adam's step is 5e-3, the authors' code's. \
+         metrics.csv's `config` column indexes \
          balance_independent, balance_svpg, mountaincar_independent, mountaincar_svpg."
             .into(),
     );

@@ -1,5 +1,5 @@
-//! The papers' tasks: rllab's cartpole swing-up, cartpole balancing and double
-//! pendulum (SVPG), soft Q-learning's multigoal task, a two-route point maze
+//! The papers' tasks: rllab's cartpole swing-up, cartpole balancing, double
+//! pendulum and mountain car (SVPG), soft Q-learning's multigoal task, a two-route point maze
 //! (SIDP's diversity experiments) and two rapier2d physics tasks, a viscous
 //! swimmer and a planar hopper (dense and episodic reward).
 //!
@@ -24,6 +24,7 @@ pub mod cartpole_swingup;
 pub mod double_pendulum;
 pub mod hopper;
 pub mod maze;
+pub mod mountain_car;
 pub mod multigoal;
 mod physics;
 pub mod swimmer;
@@ -32,6 +33,7 @@ pub use cartpole_swingup::{Cartpole, CartpoleTask};
 pub use double_pendulum::DoublePendulum;
 pub use hopper::Hopper;
 pub use maze::{MazeReward, Route, TwoRouteMaze};
+pub use mountain_car::RllabMountainCar;
 pub use multigoal::MultiGoal;
 pub use physics::RewardMode;
 pub use swimmer::Swimmer;
