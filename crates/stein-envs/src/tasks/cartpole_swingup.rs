@@ -259,23 +259,20 @@ impl Env for Cartpole {
     }
 
     fn step_into(&mut self, action: Action<'_>, obs: &mut [f32]) -> Result<StepInfo> {
-        let name = self.name();
-        let a = validate::begin_task_step(name, obs, 4, action, 1, (self.ready, self.started))?;
-        let force = FORCE_MAX * super::clip_unit(a[0]);
-        let state = integrate(&self.state, force, DT);
-        let terminated = is_done(self.task, &state);
-        let reward = reward(self.task, &state, force);
-        let before = std::mem::replace(&mut self.state, state);
-        let mut out = [0.0f32; 4];
-        self.write_obs(&mut out);
-        let checked = validate::check_step(name, &self.state, &out, reward);
-        validate::commit_step(checked, &out, obs, || self.state = before)?;
-        self.ready = !terminated;
-        Ok(StepInfo {
-            reward,
-            terminated,
-            truncated: false,
-        })
+        let (name, task) = (self.name(), self.task);
+        let flags = (&mut self.ready, self.started);
+        super::step_force_task(
+            name,
+            &mut self.state,
+            flags,
+            action,
+            obs,
+            FORCE_MAX,
+            |s, f| {
+                let next = integrate(s, f, DT);
+                (next, reward(task, &next, f), is_done(task, &next))
+            },
+        )
     }
 
     fn state(&self) -> Vec<f64> {
@@ -283,8 +280,7 @@ impl Env for Cartpole {
     }
 
     fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        validate::check_state(self.name(), state, 4)?;
-        self.state.copy_from_slice(state);
+        validate::set_array_state(self.name(), &mut self.state, state)?;
         self.ready = true;
         self.started = true;
         Ok(())

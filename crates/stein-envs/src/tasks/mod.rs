@@ -38,10 +38,42 @@ pub use multigoal::MultiGoal;
 pub use physics::RewardMode;
 pub use swimmer::Swimmer;
 
+use crate::env::{Action, StepInfo};
 #[cfg(doc)]
 use crate::error::EnvError;
+use crate::error::Result;
+use crate::validate;
 
 /// Clips a value into `[-1, 1]` (f64).
 pub(crate) fn clip_unit(a: f32) -> f64 {
     f64::from(a).clamp(-1.0, 1.0)
+}
+
+/// The step of a task whose observation is its state and whose one action is
+/// a force, `force_max` times the action clipped to `[-1, 1]` (the cartpoles
+/// and the mountain car): `dynamics` maps the state and the force to the next
+/// state, the reward and whether the episode ended. On an error neither the
+/// state nor `obs` changes.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn step_force_task<const N: usize>(
+    name: &'static str,
+    state: &mut [f64; N],
+    (ready, started): (&mut bool, bool),
+    action: Action<'_>,
+    obs: &mut [f32],
+    force_max: f64,
+    dynamics: impl FnOnce(&[f64; N], f64) -> ([f64; N], f64, bool),
+) -> Result<StepInfo> {
+    let a = validate::begin_task_step(name, obs, N, action, 1, (*ready, started))?;
+    let (next, reward, terminated) = dynamics(state, force_max * clip_unit(a[0]));
+    let out = next.map(|v| v as f32);
+    validate::check_step(name, &next, &out, reward)?;
+    *state = next;
+    obs.copy_from_slice(&out);
+    *ready = !terminated;
+    Ok(StepInfo {
+        reward,
+        terminated,
+        truncated: false,
+    })
 }

@@ -174,23 +174,20 @@ impl Env for RllabMountainCar {
 
     /// Actions are clipped to `[-1, 1]` and scaled to [`FORCE_MAX`].
     fn step_into(&mut self, action: Action<'_>, obs: &mut [f32]) -> Result<StepInfo> {
-        let name = self.name();
-        let a = validate::begin_task_step(name, obs, 2, action, 1, (self.ready, self.started))?;
-        let force = FORCE_MAX * super::clip_unit(a[0]);
-        let state = integrate(&self.state, force, DT);
-        let terminated = is_done(&state);
-        let reward = reward(&state);
-        let before = std::mem::replace(&mut self.state, state);
-        let mut out = [0.0f32; 2];
-        self.write_obs(&mut out);
-        let checked = validate::check_step(name, &self.state, &out, reward);
-        validate::commit_step(checked, &out, obs, || self.state = before)?;
-        self.ready = !terminated;
-        Ok(StepInfo {
-            reward,
-            terminated,
-            truncated: false,
-        })
+        let flags = (&mut self.ready, self.started);
+        let name = "RllabMountainCar-v0";
+        super::step_force_task(
+            name,
+            &mut self.state,
+            flags,
+            action,
+            obs,
+            FORCE_MAX,
+            |s, f| {
+                let next = integrate(s, f, DT);
+                (next, reward(&next), is_done(&next))
+            },
+        )
     }
 
     fn state(&self) -> Vec<f64> {
@@ -198,8 +195,7 @@ impl Env for RllabMountainCar {
     }
 
     fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        validate::check_state(self.name(), state, 2)?;
-        self.state.copy_from_slice(state);
+        validate::set_array_state(self.name(), &mut self.state, state)?;
         self.ready = true;
         self.started = true;
         Ok(())
