@@ -574,7 +574,11 @@ impl RunCtx {
             }
             cells.computed.fetch_add(1, Ordering::SeqCst);
             if let Ok(mut s) = cells.seconds.lock() {
-                s.insert(stem, start.elapsed().as_secs_f64());
+                let seconds = start.elapsed().as_secs_f64();
+                // Under the lock, so that cells finishing together do not
+                // overwrite each other's entries.
+                record_cell_seconds(&cells.dir, &stem, seconds)?;
+                s.insert(stem, seconds);
             }
             self.progress_message();
             Ok(stored)
@@ -1057,6 +1061,27 @@ fn remove_temp_files(dir: &Path) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The file beside an experiment's `cells/` folder that keeps the seconds each
+/// computed cell took, across runs: `timing.json` holds one run only, and a
+/// sweep at the paper's scale runs over many sessions.
+pub const CELL_SECONDS_FILE: &str = "cell_seconds.json";
+
+/// Adds (or replaces) `stem`'s entry in `<cells_dir>/../cell_seconds.json`.
+/// An unreadable file is started afresh rather than failing the cell: these
+/// are timings, never results.
+fn record_cell_seconds(cells_dir: &Path, stem: &str, seconds: f64) -> Result<()> {
+    let Some(dir) = cells_dir.parent() else {
+        return Ok(());
+    };
+    let path = dir.join(CELL_SECONDS_FILE);
+    let mut map: BTreeMap<String, f64> = std::fs::read(&path)
+        .ok()
+        .and_then(|b| serde_json::from_slice(&b).ok())
+        .unwrap_or_default();
+    map.insert(stem.to_string(), seconds);
+    write_atomic(&path, serde_json::to_string_pretty(&map)?.as_bytes())
 }
 
 /// The header of the stored cell at `path`, or None when the file does not

@@ -57,7 +57,8 @@ fn ok(o: &Output) -> String {
     err
 }
 
-/// Every file under `root` (relative path -> bytes), timing.json aside.
+/// Every file under `root` (relative path -> bytes), the timings (timing.json
+/// and each experiment's cell_seconds.json) aside.
 fn tree(root: &Path) -> BTreeMap<String, Vec<u8>> {
     fn walk(root: &Path, dir: &Path, into: &mut BTreeMap<String, Vec<u8>>) {
         for e in std::fs::read_dir(dir).unwrap() {
@@ -66,7 +67,7 @@ fn tree(root: &Path) -> BTreeMap<String, Vec<u8>> {
                 walk(root, &p, into);
             } else {
                 let rel = p.strip_prefix(root).unwrap().to_string_lossy().to_string();
-                if rel != "timing.json" {
+                if rel != "timing.json" && !rel.ends_with("cell_seconds.json") {
                     into.insert(rel, std::fs::read(&p).unwrap());
                 }
             }
@@ -408,8 +409,21 @@ fn resume_with_more_seeds_runs_only_the_new_ones() {
     let err = ok(&reproduce_seeds(&[NAME], "2", &grown, &[]));
     assert!(err.contains("cells: 4 run, 0 reused"), "{err}");
     let first: BTreeMap<String, Vec<u8>> = tree(&grown.join(NAME).join("cells"));
+    let seconds_file = grown.join(NAME).join("cell_seconds.json");
+    let first_seconds = json(&seconds_file);
     let err = ok(&reproduce_seeds(&[NAME], "0..4", &grown, &["--resume"]));
     assert!(err.contains("cells: 4 run, 4 reused"), "{err}");
+    // Each computed cell's seconds are kept across runs (timing.json holds the
+    // last run only): the first run's 4 entries, unchanged, and the 4 new ones.
+    let seconds = json(&seconds_file);
+    let seconds = seconds.as_object().unwrap();
+    assert_eq!(seconds.len(), 8, "{seconds:?}");
+    for (stem, s) in first_seconds.as_object().unwrap() {
+        assert_eq!(&seconds[stem], s, "{stem}");
+    }
+    for stem in ["c0-a-s3", "c0-b-s3"] {
+        assert!(seconds[stem].as_f64().is_some_and(|s| s > 0.0), "{stem}");
+    }
     // The first run's cells are untouched.
     let after = tree(&grown.join(NAME).join("cells"));
     for (k, v) in &first {
