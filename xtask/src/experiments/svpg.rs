@@ -381,22 +381,47 @@ fn table1(ctx: &RunCtx) -> Result<Outcome> {
             None => panels_mean.push((title, vec![m])),
         }
     }
-    // Issue 5: SVPG's best agent beats Independent's on swing-up, both estimators.
+    // Table 1's ordering, SVPG >= Independent >= Joint, per estimator and
+    // task: thresholds on swing-up (issues 5 and 14), reported on the double
+    // pendulum.
     for est in [Estimator::A2c, Estimator::Reinforce] {
-        let find = |m: Method| {
-            grid.iter()
-                .position(|(e, t, mm)| *e == est && t.key == "swingup" && *mm == m)
-                .map(|i| finite_mean(&best_by_config[i]))
-                .unwrap_or(f64::NAN)
-        };
-        out.metrics.push(
-            Metric::new(
-                &format!("{}_swingup_svpg_minus_independent", est.key()),
-                find(Method::Svpg) - find(Method::Independent),
-                "SVPG's best test return minus Independent's on swing-up (means over seeds)",
-            )
-            .at_least(0.0, "issue 5"),
-        );
+        for task in [SWINGUP, DPEND] {
+            let find = |m: Method| {
+                grid.iter()
+                    .position(|(e, t, mm)| *e == est && t.key == task.key && *mm == m)
+                    .map(|i| finite_mean(&best_by_config[i]))
+                    .unwrap_or(f64::NAN)
+            };
+            let (svpg, independent, joint) = (
+                find(Method::Svpg),
+                find(Method::Independent),
+                find(Method::Joint),
+            );
+            let swingup = task.key == SWINGUP.key;
+            let above_independent = Metric::new(
+                &format!("{}_{}_svpg_minus_independent", est.key(), task.key),
+                svpg - independent,
+                &format!(
+                    "SVPG's best test return minus Independent's on {} (means over seeds)",
+                    task.env
+                ),
+            );
+            let above_joint = Metric::new(
+                &format!("{}_{}_independent_minus_joint", est.key(), task.key),
+                independent - joint,
+                &format!(
+                    "Independent's best test return minus Joint's on {} (means over seeds)",
+                    task.env
+                ),
+            );
+            if swingup {
+                out.metrics.push(above_independent.at_least(0.0, "issue 5"));
+                out.metrics.push(above_joint.at_least(0.0, "issue 14"));
+            } else {
+                out.metrics.push(above_independent);
+                out.metrics.push(above_joint);
+            }
+        }
     }
     curve_panels(
         &ctx.path("curves_best.png"),
