@@ -232,14 +232,30 @@ fn bucket<T: Real>(v: T) -> usize {
     (v.f32_bits() >> 18) as usize
 }
 
+/// Up to this many values are selected directly: below it, zeroing and
+/// scanning the histogram costs more than ordering the values themselves
+/// (soft Q-learning's batched cross kernel takes 128 medians of 256 values
+/// per update; the histogram was 8% of the update's time).
+const DIRECT_SELECT_MAX: usize = 4096;
+
 /// The values at the given 0-based ranks among non-negative finite values, by
 /// selection: one histogram pass ([`bucket`]) finds the bucket of each rank; each
 /// such bucket's values are gathered in one more pass and partially ordered
-/// (`select_nth_unstable`). No sort of all `n^2` values.
+/// (`select_nth_unstable`). No sort of all `n^2` values. Few values (an exact
+/// count of at most [`DIRECT_SELECT_MAX`]) are gathered and selected at once;
+/// the order statistics, hence the result, are the same.
 pub(crate) fn select_ranks<T: Real, I: Iterator<Item = T>>(
     values: impl Fn() -> I,
     ranks: &[usize],
 ) -> Vec<f64> {
+    let (low, high) = values().size_hint();
+    if high == Some(low) && low <= DIRECT_SELECT_MAX {
+        let mut all: Vec<f64> = values().map(|v| v.to_f64()).collect();
+        return ranks
+            .iter()
+            .map(|&k| *all.select_nth_unstable_by(k, f64::total_cmp).1)
+            .collect();
+    }
     let mut hist = vec![0u32; BUCKETS];
     values().for_each(|v| hist[bucket(v)] += 1);
     select_in_histogram(&hist, ranks, |b| {
@@ -317,7 +333,9 @@ mod tests {
 
     #[test]
     fn median_variants_match_sorting_the_matrix() {
-        for n in [2, 3, 4, 7, 10, 33] {
+        // Up to 33 points every variant selects directly; 70 points (4900
+        // values) take the histogram.
+        for n in [2, 3, 4, 7, 10, 33, 70] {
             let (full, upper, off) = distances(n, n as u64);
             assert_eq!(upper.len(), n * (n - 1) / 2);
             let med_full = numpy_median(full.clone());

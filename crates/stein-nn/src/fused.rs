@@ -9,9 +9,13 @@
 //! The whole MLP of an ensemble is one candle op ([`MlpOp`]), not one op per
 //! layer: candle's backprop gives every intermediate tensor's gradient a zeroed
 //! buffer and a summed copy, which for `[16, 10000, 100]` activations costs more
-//! memory traffic than the layer itself. Inside the op each particle's chain of
-//! layers runs as one task on the rayon pool, every GEMM on one thread, so the
-//! numbers do not depend on the thread count.
+//! memory traffic than the layer itself. Inside the op the forward runs one
+//! rayon task per particle and block of rows; the backward one per particle,
+//! or, with fewer particles than threads, one per particle and block for the
+//! `dz` chain and then one per particle and layer for `dW` ([`split_backward`]).
+//! Every GEMM runs on one thread and each gradient entry accumulates over the
+//! blocks in the same order on either path, so the numbers do not depend on
+//! the thread count.
 
 use std::sync::Mutex;
 
@@ -142,49 +146,35 @@ impl Dense {
         }
     }
 
-    /// Backward through the layer for one particle's block of `rows` rows: `dy`
-    /// (the gradient of the output `y`) becomes `dz` in place; `dtheta` (the
-    /// particle's gradient row) accumulates `dW` and `db`; `dx`, if wanted, is
-    /// overwritten with `dz W^T`.
-    #[allow(clippy::too_many_arguments)]
-    fn backward(
-        &self,
-        theta: &[f32],
-        x: &[f32],
-        y: &[f32],
-        dy: &mut [f32],
-        rows: usize,
-        dtheta: Option<&mut [f32]>,
-        dx: Option<&mut [f32]>,
-    ) {
-        let (fi, fo) = (self.fan_in, self.fan_out);
-        let dz = &mut dy[..rows * fo];
-        let y = &y[..rows * fo];
+    /// `dy` (the gradient of the output `y`) becomes `dz = dy act'(y)` in place.
+    fn activation_grad(&self, dy: &mut [f32], y: &[f32]) {
         match self.act {
             Activation::Identity => {}
-            Activation::Tanh => dz.iter_mut().zip(y).for_each(|(g, y)| *g *= 1.0 - y * y),
+            Activation::Tanh => dy.iter_mut().zip(y).for_each(|(g, y)| *g *= 1.0 - y * y),
             // A select, not a branch: the signs of y are noise to the branch
             // predictor, and a select vectorises.
-            Activation::Relu => dz
+            Activation::Relu => dy
                 .iter_mut()
                 .zip(y)
                 .for_each(|(g, y)| *g = if *y <= 0.0 { 0.0 } else { *g }),
         }
-        let dz = &*dz;
-        if let Some(dtheta) = dtheta {
-            // dW [fan_in, fan_out] = x^T dz: x read column by column.
-            let dw = &mut dtheta[self.weight..self.weight + fi * fo];
-            gemm_f32(fi, fo, rows, dw, true, x, (1, fi), dz, (fo, 1));
-            let db = &mut dtheta[self.bias..self.bias + fo];
-            for row in dz.chunks_exact(fo) {
-                db.iter_mut().zip(row).for_each(|(b, g)| *b += g);
-            }
+    }
+
+    /// `dw += x^T dz` and `db += sum_rows dz` for a block of `rows` rows.
+    fn weight_grad(&self, x: &[f32], dz: &[f32], rows: usize, dw: &mut [f32], db: &mut [f32]) {
+        let (fi, fo) = (self.fan_in, self.fan_out);
+        // dW [fan_in, fan_out] = x^T dz: x read column by column.
+        gemm_f32(fi, fo, rows, dw, true, x, (1, fi), dz, (fo, 1));
+        for row in dz[..rows * fo].chunks_exact(fo) {
+            db.iter_mut().zip(row).for_each(|(b, g)| *b += g);
         }
-        if let Some(dx) = dx {
-            // dx [rows, fan_in] = dz W^T: W read transposed.
-            let w = &theta[self.weight..self.weight + fi * fo];
-            gemm_f32(rows, fi, fo, dx, false, dz, (fo, 1), w, (1, fo));
-        }
+    }
+
+    /// `dx = dz W^T` (overwritten) for a block of `rows` rows.
+    fn input_grad(&self, theta: &[f32], dz: &[f32], rows: usize, dx: &mut [f32]) {
+        let (fi, fo) = (self.fan_in, self.fan_out);
+        let w = &theta[self.weight..self.weight + fi * fo];
+        gemm_f32(rows, fi, fo, dx, false, dz, (fo, 1), w, (1, fo));
     }
 }
 
@@ -242,13 +232,69 @@ struct ParticleTape<'a> {
     grad_out: &'a [f32],
 }
 
+/// Every layer's `(dW, db)` within a particle's gradient row `dtheta`, as
+/// disjoint slices (layer order).
+fn layer_grads<'a>(
+    mut dtheta: &'a mut [f32],
+    layers: &[Dense],
+) -> Vec<(&'a mut [f32], &'a mut [f32])> {
+    // (start, length, layer, is the bias) of every parameter block, in row order.
+    let mut regions: Vec<(usize, usize, usize, bool)> = layers
+        .iter()
+        .enumerate()
+        .flat_map(|(l, d)| {
+            [
+                (d.weight, d.fan_in * d.fan_out, l, false),
+                (d.bias, d.fan_out, l, true),
+            ]
+        })
+        .collect();
+    regions.sort_by_key(|r| r.0);
+    let mut weights: Vec<Option<&mut [f32]>> = (0..layers.len()).map(|_| None).collect();
+    let mut biases: Vec<Option<&mut [f32]>> = (0..layers.len()).map(|_| None).collect();
+    let mut offset = 0;
+    for (start, len, l, is_bias) in regions {
+        let rest = std::mem::take(&mut dtheta);
+        let (_, rest) = rest.split_at_mut(start - offset);
+        let (mine, rest) = rest.split_at_mut(len);
+        dtheta = rest;
+        offset = start + len;
+        if is_bias {
+            biases[l] = Some(mine);
+        } else {
+            weights[l] = Some(mine);
+        }
+    }
+    weights
+        .into_iter()
+        .zip(biases)
+        .filter_map(|(w, b)| Some((w?, b?)))
+        .collect()
+}
+
+/// Layer `l`'s input rows `[r0, r1)`: the network's input or the previous
+/// layer's output.
+fn layer_input<'a>(
+    layers: &[Dense],
+    tape: &ParticleTape<'a>,
+    l: usize,
+    (r0, r1): (usize, usize),
+) -> &'a [f32] {
+    let fi = layers[l].fan_in;
+    if l == 0 {
+        &tape.x[r0 * fi..r1 * fi]
+    } else {
+        &tape.outputs[l - 1][r0 * fi..r1 * fi]
+    }
+}
+
 /// One particle's backward, block of rows by block of rows: `dtheta`
 /// accumulates the parameter gradient, `dx` receives the input's.
 fn particle_backward(
     layers: &[Dense],
     tape: &ParticleTape<'_>,
     rows: usize,
-    mut dtheta: Option<&mut [f32]>,
+    dtheta: Option<&mut [f32]>,
     mut dx: Option<&mut [f32]>,
 ) {
     let width = max_width(layers).max(layers[0].fan_in);
@@ -256,6 +302,7 @@ fn particle_backward(
     // The gradient of the current layer's output, and of its input.
     let mut cur = vec![0.0f32; block * width];
     let mut next = vec![0.0f32; block * width];
+    let mut grads = dtheta.map(|d| layer_grads(d, layers));
     let last = layers.len() - 1;
     for (r0, r1) in blocks(rows) {
         let br = r1 - r0;
@@ -264,28 +311,101 @@ fn particle_backward(
         for l in (0..layers.len()).rev() {
             let layer = &layers[l];
             let (fi, fo) = (layer.fan_in, layer.fan_out);
-            let y = &tape.outputs[l][r0 * fo..r1 * fo];
-            let x_l = if l == 0 {
-                &tape.x[r0 * fi..r1 * fi]
-            } else {
-                &tape.outputs[l - 1][r0 * fi..r1 * fi]
-            };
-            let dx_l: Option<&mut [f32]> = if l > 0 {
-                Some(&mut next[..br * fi])
-            } else {
-                dx.as_deref_mut().map(|d| &mut d[r0 * fi..r1 * fi])
-            };
-            layer.backward(
-                tape.theta,
-                x_l,
-                y,
-                &mut cur,
-                br,
-                dtheta.as_deref_mut(),
-                dx_l,
-            );
+            let dz = &mut cur[..br * fo];
+            layer.activation_grad(dz, &tape.outputs[l][r0 * fo..r1 * fo]);
+            if let Some(grads) = grads.as_mut() {
+                let (dw, db) = &mut grads[l];
+                layer.weight_grad(layer_input(layers, tape, l, (r0, r1)), dz, br, dw, db);
+            }
+            if l > 0 {
+                layer.input_grad(tape.theta, dz, br, &mut next[..br * fi]);
+            } else if let Some(dx) = dx.as_deref_mut() {
+                layer.input_grad(tape.theta, dz, br, &mut dx[r0 * fi..r1 * fi]);
+            }
             std::mem::swap(&mut cur, &mut next);
         }
+    }
+}
+
+/// The backward of `n` particles spread over row blocks, for when there are
+/// fewer particles than threads (one network's big batch). First, one task per
+/// particle and block takes every layer's `dz` (kept in `dz_bufs`, `[n, rows,
+/// fan_out]` per layer) and the input's gradient; then one task per particle
+/// and layer accumulates `dW` and `db` over the blocks in order. Every GEMM is
+/// the one [`particle_backward`] runs, in the same order for each gradient
+/// entry, so the two give the same bits.
+fn split_backward(
+    layers: &[Dense],
+    tapes: &[ParticleTape<'_>],
+    rows: usize,
+    dtheta_rows: Vec<Option<&mut [f32]>>,
+    dx_rows: Vec<Option<&mut [f32]>>,
+) {
+    let n = tapes.len();
+    let last = layers.len() - 1;
+    let mut dz_bufs: Vec<Vec<f32>> = layers
+        .iter()
+        .map(|l| pool::take(n * rows * l.fan_out))
+        .collect();
+    size_buffers(&mut dz_bufs, layers, n, rows);
+    let mut tasks = Vec::new();
+    for ((i, dz_i), dx_i) in per_particle(&mut dz_bufs, layers, n, rows, (0, rows))
+        .into_iter()
+        .enumerate()
+        .zip(dx_rows)
+    {
+        let mut chunks: Vec<_> = dz_i
+            .into_iter()
+            .zip(layers)
+            .map(|(buf, l)| buf.chunks_mut(BLOCK_ROWS * l.fan_out))
+            .collect();
+        let mut dx_chunks = dx_i.map(|d| d.chunks_mut(BLOCK_ROWS * layers[0].fan_in));
+        for (b0, _) in blocks(rows) {
+            let block: Option<Vec<&mut [f32]>> = chunks.iter_mut().map(|c| c.next()).collect();
+            let dx_block = dx_chunks.as_mut().and_then(|c| c.next());
+            if let Some(block) = block {
+                tasks.push((i, b0, block, dx_block));
+            }
+        }
+    }
+    tasks.into_par_iter().for_each(|(i, b0, mut dz, mut dx)| {
+        let tape = &tapes[i];
+        let (r0, r1) = (b0, (b0 + BLOCK_ROWS).min(rows));
+        let br = r1 - r0;
+        let w_out = layers[last].fan_out;
+        dz[last][..br * w_out].copy_from_slice(&tape.grad_out[r0 * w_out..r1 * w_out]);
+        for l in (0..layers.len()).rev() {
+            let layer = &layers[l];
+            let fo = layer.fan_out;
+            let (below, here) = dz.split_at_mut(l);
+            let dz_l = &mut here[0][..br * fo];
+            layer.activation_grad(dz_l, &tape.outputs[l][r0 * fo..r1 * fo]);
+            if l > 0 {
+                layer.input_grad(tape.theta, dz_l, br, below[l - 1]);
+            } else if let Some(dx) = dx.as_deref_mut() {
+                layer.input_grad(tape.theta, dz_l, br, dx);
+            }
+        }
+    });
+    let mut weight_tasks = Vec::new();
+    for (i, dtheta) in dtheta_rows.into_iter().enumerate() {
+        if let Some(dtheta) = dtheta {
+            for (l, (dw, db)) in layer_grads(dtheta, layers).into_iter().enumerate() {
+                weight_tasks.push((i, l, dw, db));
+            }
+        }
+    }
+    weight_tasks.into_par_iter().for_each(|(i, l, dw, db)| {
+        let layer = &layers[l];
+        let fo = layer.fan_out;
+        let dz_i = particle_slice(&dz_bufs[l], i, rows * fo);
+        for (r0, r1) in blocks(rows) {
+            let x = layer_input(layers, &tapes[i], l, (r0, r1));
+            layer.weight_grad(x, &dz_i[r0 * fo..r1 * fo], r1 - r0, dw, db);
+        }
+    });
+    for buf in dz_bufs {
+        pool::give(buf);
     }
 }
 
@@ -338,10 +458,31 @@ fn forward_rows(
     bufs: &mut [Vec<f32>],
 ) {
     let input = layers[0].fan_in;
-    let tasks = per_particle(bufs, layers, n, total_rows, (r0, rows));
-    tasks.into_par_iter().enumerate().for_each(|(i, mut outs)| {
-        let x_i = &x[(i * total_rows + r0) * input..(i * total_rows + r0 + rows) * input];
-        particle_forward(layers, &theta[i * p..(i + 1) * p], x_i, rows, &mut outs)
+    // One task per particle and block of rows: blocks are independent in the
+    // forward, so a single network's big batch also spreads over the pool,
+    // and each block computes exactly what it would in a sequential loop.
+    let mut tasks = Vec::new();
+    for (i, outs) in per_particle(bufs, layers, n, total_rows, (r0, rows))
+        .into_iter()
+        .enumerate()
+    {
+        let mut chunks: Vec<_> = outs
+            .into_iter()
+            .zip(layers)
+            .map(|(buf, l)| buf.chunks_mut(BLOCK_ROWS * l.fan_out))
+            .collect();
+        for (b0, _) in blocks(rows) {
+            let block: Option<Vec<&mut [f32]>> = chunks.iter_mut().map(|c| c.next()).collect();
+            if let Some(block) = block {
+                tasks.push((i, b0, block));
+            }
+        }
+    }
+    tasks.into_par_iter().for_each(|(i, b0, mut outs)| {
+        let br = BLOCK_ROWS.min(rows - b0);
+        let start = (i * total_rows + r0 + b0) * input;
+        let x_b = &x[start..start + br * input];
+        particle_forward(layers, &theta[i * p..(i + 1) * p], x_b, br, &mut outs)
     });
 }
 
@@ -697,31 +838,39 @@ impl CustomOp2 for MlpOp {
         } else {
             (0..n).map(|_| None).collect()
         };
-        dtheta_rows
-            .par_iter_mut()
-            .zip(dx_rows.par_iter_mut())
-            .enumerate()
-            .for_each(|(i, (dtheta_i, dx_i))| {
+        let tapes: Vec<ParticleTape<'_>> = (0..n)
+            .map(|i| {
                 let mut outputs: Vec<&[f32]> = layers[..layers.len() - 1]
                     .iter()
                     .zip(saved.iter())
                     .map(|(layer, buf)| particle_slice(buf, i, rows * layer.fan_out))
                     .collect();
                 outputs.push(particle_slice(&yv, i, rows * out_w));
-                let tape = ParticleTape {
+                ParticleTape {
                     theta: &tv[i * p..(i + 1) * p],
                     x: particle_slice(&xv, i, rows * input),
                     outputs,
                     grad_out: particle_slice(&grad, i, rows * out_w),
-                };
-                particle_backward(
-                    layers,
-                    &tape,
-                    rows,
-                    dtheta_i.as_deref_mut(),
-                    dx_i.as_deref_mut(),
-                );
-            });
+                }
+            })
+            .collect();
+        if n < rayon::current_num_threads() && rows > BLOCK_ROWS {
+            split_backward(layers, &tapes, rows, dtheta_rows, dx_rows);
+        } else {
+            dtheta_rows
+                .par_iter_mut()
+                .zip(dx_rows.par_iter_mut())
+                .zip(tapes.par_iter())
+                .for_each(|((dtheta_i, dx_i), tape)| {
+                    particle_backward(
+                        layers,
+                        tape,
+                        rows,
+                        dtheta_i.as_deref_mut(),
+                        dx_i.as_deref_mut(),
+                    );
+                });
+        }
         let dev = x.device();
         let dx = if want_dx {
             Some(Tensor::from_vec(dx, x.shape(), dev)?)

@@ -181,6 +181,59 @@ fn infer_gives_the_fused_forwards_bits_for_any_thread_count(
     Ok(())
 }
 
+/// The op's gradients are the same bits on any pool: with fewer particles
+/// than threads and several row blocks the backward spreads the blocks over
+/// the threads (1 thread: per particle; n = 1 on 2 threads and n = 2 on 3:
+/// per block), and the forward always does.
+#[test]
+fn gradients_are_the_same_bits_for_any_thread_count() -> Result<(), Box<dyn std::error::Error>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    for n in [1usize, 2] {
+        let spec = MlpSpec::new(5, &[100, 50, 25], 2);
+        let ens = Ensemble::new(spec, n, &mut rng, &Device::Cpu)?;
+        // 1100 rows: three blocks, the last one short.
+        let x = Var::from_tensor(&input(&mut rng, &[n, 1100, 5])?)?;
+        let w = input(&mut rng, &[n, 1100, 2])?;
+        type Run = (Vec<f32>, Vec<f32>, Vec<f32>);
+        let run = |threads: usize| -> Result<Run, Box<dyn std::error::Error>> {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()?;
+            type SendError = Box<dyn std::error::Error + Send + Sync>;
+            let got = pool.install(|| -> Result<Run, SendError> {
+                let y = ens.forward(x.as_tensor())?;
+                let g = loss(&y, &w)?.backward()?;
+                let gp = g.get(ens.params()).ok_or("no parameter gradient")?;
+                let gx = g.get(x.as_tensor()).ok_or("no input gradient")?;
+                Ok((
+                    y.flatten_all()?.to_vec1()?,
+                    gp.flatten_all()?.to_vec1()?,
+                    gx.flatten_all()?.to_vec1()?,
+                ))
+            });
+            Ok(got.map_err(|e| e.to_string())?)
+        };
+        let bits = |v: &[f32]| v.iter().map(|a| a.to_bits()).collect::<Vec<u32>>();
+        let want = run(1)?;
+        assert!(want.1.iter().any(|g| *g != 0.0), "n={n}: zero gradient");
+        for threads in [2, 3] {
+            let got = run(threads)?;
+            assert_eq!(
+                bits(&got.0),
+                bits(&want.0),
+                "n={n}, {threads} threads: outputs"
+            );
+            assert_eq!(
+                bits(&got.1),
+                bits(&want.1),
+                "n={n}, {threads} threads: dtheta"
+            );
+            assert_eq!(bits(&got.2), bits(&want.2), "n={n}, {threads} threads: dx");
+        }
+    }
+    Ok(())
+}
+
 /// A forward recorded step by step and kept gives the same outputs and
 /// gradients as computing it, is used up by the forward that matches it, and
 /// is left alone by a forward on other input or other parameters.
