@@ -77,6 +77,21 @@ pub struct AgentSpec {
     /// Applied to the actor's output (the Gaussian mean or the logits):
     /// `Tanh` keeps a Gaussian mean inside `[-1, 1]`.
     pub actor_output_activation: Activation,
+    /// A soft bound on a Gaussian mean, added to every estimator's loss
+    /// (`None`: no bound).
+    pub mean_bound: Option<MeanBound>,
+}
+
+/// The penalty `coef * mean(relu(mu - bound)^2 + relu(-bound - mu)^2)` on a
+/// Gaussian mean `mu` (the bound loss of rl_games' PPO, Makoviychuk et al.
+/// 2021, Isaac Gym, whose default bound is 1.1). With an unbounded mean it keeps
+/// the mean near the action box while its gradient stays whole: a tanh mean
+/// at 0.99 passes 2% of the policy gradient (`1 - 0.99^2`), so a saturated
+/// action is all but frozen (docs/stein-sidp.md, the maze's upper route).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeanBound {
+    pub bound: f64,
+    pub coef: f64,
 }
 
 impl Default for AgentSpec {
@@ -89,6 +104,7 @@ impl Default for AgentSpec {
             log_std_init: 0.0,
             actor_output_gain: 0.01,
             actor_output_activation: Activation::Identity,
+            mean_bound: None,
         }
     }
 }
@@ -99,6 +115,9 @@ pub struct PolicyOutputs {
     pub log_probs: Tensor,
     pub entropy: Tensor,
     pub values: Option<Tensor>,
+    /// The [`MeanBound`] penalty per particle `[n]` (its coefficient
+    /// included), where the agent has one.
+    pub mean_penalty: Option<Tensor>,
 }
 
 /// Reusable buffers for [`Agent::act_rows`]: the actor's layer outputs, a
@@ -123,6 +142,8 @@ pub struct Agent {
     pub critic: Option<Ensemble>,
     pub kind: ActionKind,
     pub obs_dim: usize,
+    /// The soft bound on a Gaussian mean ([`AgentSpec::mean_bound`]).
+    pub mean_bound: Option<MeanBound>,
 }
 
 impl Agent {
@@ -137,6 +158,14 @@ impl Agent {
         device: &Device,
     ) -> Result<Self> {
         let kind = ActionKind::from_space(action_space)?;
+        if let Some(b) = spec.mean_bound {
+            if !(b.bound.is_finite() && b.bound > 0.0 && b.coef.is_finite() && b.coef >= 0.0) {
+                return Err(PgError::InvalidParam {
+                    name: "mean_bound",
+                    reason: format!("needs a positive bound and a coefficient >= 0, got {b:?}"),
+                });
+            }
+        }
         let gain = std::f64::consts::SQRT_2;
         let extra = match kind {
             ActionKind::Discrete(_) => 0,
@@ -166,6 +195,7 @@ impl Agent {
             critic,
             kind,
             obs_dim,
+            mean_bound: spec.mean_bound,
         })
     }
 
@@ -187,20 +217,25 @@ impl Agent {
     /// gradients.
     pub fn evaluate(&self, obs: &Tensor, actions: &Tensor) -> Result<PolicyOutputs> {
         let out = self.actor.forward(obs)?;
-        let (log_probs, entropy) = match &self.kind {
+        let (log_probs, entropy, mean_penalty) = match &self.kind {
             ActionKind::Discrete(_) => {
                 let d = Categorical::new(&out)?;
-                (d.log_prob(actions)?, d.entropy()?)
+                (d.log_prob(actions)?, d.entropy()?, None)
             }
             ActionKind::Gaussian { .. } => {
                 let d = self.gaussian(&out)?;
-                (d.log_prob(actions)?, d.entropy()?)
+                let penalty = match self.mean_bound {
+                    Some(b) => Some(mean_bound_penalty(&out, b)?),
+                    None => None,
+                };
+                (d.log_prob(actions)?, d.entropy()?, penalty)
             }
         };
         Ok(PolicyOutputs {
             log_probs,
             entropy,
             values: self.values(obs)?,
+            mean_penalty,
         })
     }
 
@@ -323,4 +358,12 @@ impl Agent {
             }
         }
     }
+}
+
+/// [`MeanBound`]'s penalty of a Gaussian mean `[n, M, act_dim]`, per particle `[n]`.
+pub fn mean_bound_penalty(mean: &Tensor, b: MeanBound) -> Result<Tensor> {
+    let above = (mean - b.bound)?.relu()?.sqr()?;
+    let below = (mean.neg()? - b.bound)?.relu()?.sqr()?;
+    let per_row = (above + below)?.mean(D::Minus1)?;
+    Ok((per_row.mean(D::Minus1)? * b.coef)?)
 }

@@ -88,16 +88,21 @@ fn values_of<'a>(out: &'a PolicyOutputs, who: &'static str) -> Result<&'a Tensor
     out.values.as_ref().ok_or(PgError::NoCritic(who))
 }
 
+/// `sum_i (policy_i - ent_coef * entropy_i + vf_coef * value_i + penalty_i)`,
+/// the penalty being the agent's mean bound ([`crate::MeanBound`]) if it has one.
 fn total(
     policy: &Tensor,
     entropy: &Tensor,
     value: Option<&Tensor>,
-    ent_coef: f64,
-    vf_coef: f64,
+    mean_penalty: Option<&Tensor>,
+    (ent_coef, vf_coef): (f64, f64),
 ) -> Result<Tensor> {
     let mut t = (policy - (entropy * ent_coef)?)?;
     if let Some(v) = value {
         t = (t + (v * vf_coef)?)?;
+    }
+    if let Some(m) = mean_penalty {
+        t = (t + m)?;
     }
     Ok(t.sum_all()?)
 }
@@ -127,10 +132,16 @@ fn unclipped_losses(
     policy: Tensor,
     value: Option<Tensor>,
     entropy: Tensor,
-    ent_coef: f64,
-    vf_coef: f64,
+    out: &PolicyOutputs,
+    coefs: (f64, f64),
 ) -> Result<Losses> {
-    let total = total(&policy, &entropy, value.as_ref(), ent_coef, vf_coef)?;
+    let total = total(
+        &policy,
+        &entropy,
+        value.as_ref(),
+        out.mean_penalty.as_ref(),
+        coefs,
+    )?;
     Ok(Losses {
         policy,
         value,
@@ -198,7 +209,13 @@ impl PolicyGradient for ValidReinforceParams {
         }
         let (policy, value, entropy) = vanilla(batch, out, self.0.normalize_advantage, true)?;
         let value = if self.0.baseline { value } else { None };
-        unclipped_losses(policy, value, entropy, self.0.ent_coef, self.0.vf_coef)
+        unclipped_losses(
+            policy,
+            value,
+            entropy,
+            out,
+            (self.0.ent_coef, self.0.vf_coef),
+        )
     }
 }
 
@@ -218,7 +235,13 @@ impl PolicyGradient for ValidA2cParams {
     fn loss(&self, batch: &Batch, out: &PolicyOutputs) -> Result<Losses> {
         values_of(out, "A2C")?;
         let (policy, value, entropy) = vanilla(batch, out, self.0.normalize_advantage, false)?;
-        unclipped_losses(policy, value, entropy, self.0.ent_coef, self.0.vf_coef)
+        unclipped_losses(
+            policy,
+            value,
+            entropy,
+            out,
+            (self.0.ent_coef, self.0.vf_coef),
+        )
     }
 }
 
@@ -268,7 +291,13 @@ impl PolicyGradient for ValidPpoParams {
             (unclipped.mean(D::Minus1)? * 0.5)?
         };
         let entropy = out.entropy.mean(D::Minus1)?;
-        let total = total(&policy, &entropy, Some(&value), p.ent_coef, p.vf_coef)?;
+        let total = total(
+            &policy,
+            &entropy,
+            Some(&value),
+            out.mean_penalty.as_ref(),
+            (p.ent_coef, p.vf_coef),
+        )?;
         let r = ratio.detach();
         let approx_kl = ((&r - 1.0)? - logratio.detach())?
             .mean_all()?

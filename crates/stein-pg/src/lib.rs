@@ -30,7 +30,9 @@ pub mod params;
 pub mod returns;
 pub mod rollout;
 
-pub use agent::{ActBuffers, ActionKind, Agent, AgentSpec, PolicyOutputs};
+pub use agent::{
+    mean_bound_penalty, ActBuffers, ActionKind, Agent, AgentSpec, MeanBound, PolicyOutputs,
+};
 pub use algorithm::{
     apply_gradients, evaluate, load_agent_into, particle_policy_gradients, rollout_tensors,
     save_agent, train, train_a2c, train_on, train_ppo, train_reinforce, update, AgentOptim,

@@ -34,6 +34,7 @@ fn agent(dev: &Device) -> Result<Agent, Box<dyn std::error::Error>> {
         critic: Some(critic),
         kind: ActionKind::Discrete(2),
         obs_dim: 2,
+        mean_bound: None,
     })
 }
 
@@ -301,6 +302,7 @@ fn gaussian_policy_gradient_of_mean_and_log_std_by_hand() -> R {
             high: vec![2.0],
         },
         obs_dim: 2,
+        mean_bound: None,
     };
     let acts = [0.7f32, -0.4, 1.1];
     let obs = Tensor::new(&[X], &dev)?;
@@ -345,5 +347,126 @@ fn gaussian_policy_gradient_of_mean_and_log_std_by_hand() -> R {
             want[j]
         );
     }
+    Ok(())
+}
+
+#[test]
+fn mean_bound_adds_its_penalty_and_gradient_to_every_estimator() -> R {
+    // One particle, linear mean mu = x w + b with rows' means 1.2, -0.95 and
+    // 0.1 (above, inside and inside the bound 0.9 .. below it for -0.95):
+    // the loss grows by coef * mean(relu(mu - k)^2 + relu(-k - mu)^2) and its
+    // gradient by coef * (2/M) sum relu(|mu| - k) sign(mu) dmu/dtheta.
+    let dev = Device::Cpu;
+    let (bound, coef) = (0.9f64, 0.7f64);
+    let x: [[f32; 2]; 3] = [[1.0, 0.0], [0.0, 1.0], [0.5, 0.5]];
+    let (w, b) = ([1.1f32, -1.05], 0.1f32);
+    let make = |mean_bound| -> Result<Agent, Box<dyn std::error::Error>> {
+        Ok(Agent {
+            actor: Ensemble::from_flat(
+                MlpSpec::new(2, &[], 1).extra(1, 0.0),
+                1,
+                &[w[0], w[1], b, -0.3],
+                &dev,
+            )?,
+            critic: Some(Ensemble::from_flat(
+                MlpSpec::new(2, &[], 1),
+                1,
+                &[0.2, -0.1, 0.0],
+                &dev,
+            )?),
+            kind: ActionKind::Gaussian {
+                low: vec![-1.0],
+                high: vec![1.0],
+            },
+            obs_dim: 2,
+            mean_bound,
+        })
+    };
+    let plain = make(None)?;
+    let bounded = make(Some(MeanBound { bound, coef }))?;
+    let obs = Tensor::new(&[x], &dev)?;
+    let act = plain.actions_tensor(&[0.3, -0.6, 0.9], 3)?;
+    let mus: Vec<f64> = x
+        .iter()
+        .map(|r| (r[0] * w[0] + r[1] * w[1] + b) as f64)
+        .collect();
+    let penalty: f64 = mus
+        .iter()
+        .map(|m| ((m - bound).max(0.0)).powi(2) + ((-bound - m).max(0.0)).powi(2))
+        .sum::<f64>()
+        / 3.0
+        * coef;
+    assert!(penalty > 0.01, "the rows must cross the bound");
+    let mut want_grad = [0.0f64; 3];
+    for (r, m) in x.iter().zip(&mus) {
+        let slope = 2.0 * ((m - bound).max(0.0) - (-bound - m).max(0.0)) / 3.0 * coef;
+        for (j, xj) in [r[0] as f64, r[1] as f64, 1.0].iter().enumerate() {
+            want_grad[j] += slope * xj;
+        }
+    }
+    let run = |agent: &Agent,
+               est: &dyn Fn(&Batch, &PolicyOutputs) -> stein_pg::Result<Losses>|
+     -> Result<(f64, Vec<f32>), Box<dyn std::error::Error>> {
+        let out = agent.evaluate(&obs, &act)?;
+        let batch = Batch {
+            advantages: Tensor::new(&[[1.0f32, -0.5, 0.25]], &dev)?,
+            returns: Tensor::new(&[[0.5f32, 0.1, -0.2]], &dev)?,
+            old_log_probs: out.log_probs.detach(),
+            old_values: out.values.as_ref().ok_or("values")?.detach(),
+        };
+        let total = est(&batch, &out)?.total;
+        let g = total.backward()?;
+        let ga = g
+            .get(agent.actor.params())
+            .ok_or("grad")?
+            .flatten_all()?
+            .to_vec1::<f32>()?;
+        Ok((total.to_scalar::<f32>()? as f64, ga))
+    };
+    let a2c = A2cParams::default().check()?;
+    let ppo = PpoParams::default().check()?;
+    let reinforce = ReinforceParams::default().check()?;
+    let estimators: [(
+        &str,
+        &dyn Fn(&Batch, &PolicyOutputs) -> stein_pg::Result<Losses>,
+    ); 3] = [
+        ("a2c", &|b, o| a2c.loss(b, o)),
+        ("ppo", &|b, o| ppo.loss(b, o)),
+        ("reinforce", &|b, o| reinforce.loss(b, o)),
+    ];
+    for (name, est) in estimators {
+        let (l0, g0) = run(&plain, est)?;
+        let (l1, g1) = run(&bounded, est)?;
+        assert!(
+            (l1 - l0 - penalty).abs() < 1e-5,
+            "{name}: loss {l1} - {l0} vs {penalty}"
+        );
+        for j in 0..3 {
+            let got = (g1[j] - g0[j]) as f64;
+            assert!(
+                (got - want_grad[j]).abs() < 1e-5,
+                "{name} param {j}: {got} vs {}",
+                want_grad[j]
+            );
+        }
+        // The log-std's gradient is untouched.
+        assert!((g1[3] - g0[3]).abs() < 1e-6, "{name}: log-std");
+    }
+    let bad = AgentSpec {
+        mean_bound: Some(MeanBound {
+            bound: 0.0,
+            coef: 1.0,
+        }),
+        ..AgentSpec::default()
+    };
+    let space = stein_envs::Space::uniform_box(1, -1.0, 1.0);
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+    assert!(matches!(
+        Agent::new(&bad, 2, &space, 1, &mut rng, &dev),
+        Err(PgError::InvalidParam {
+            name: "mean_bound",
+            ..
+        })
+    ));
     Ok(())
 }

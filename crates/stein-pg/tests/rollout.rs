@@ -119,6 +119,7 @@ fn ensemble_policy_gradients_equal_single_agents_on_their_own_data() -> R {
             critic: Some(agent.critic.as_ref().ok_or("critic")?.select(&[i])?),
             kind: agent.kind.clone(),
             obs_dim: 4,
+            mean_bound: None,
         };
         // The rollout restricted to particle i's copies.
         let pick = |data: &[f32], w: usize| -> Vec<f32> {

@@ -72,6 +72,7 @@ fn paper_agent() -> AgentSpec {
         log_std_init: 0.0,
         actor_output_gain: 0.01,
         actor_output_activation: Activation::Identity,
+        mean_bound: None,
     }
 }
 

@@ -146,6 +146,7 @@ impl Default for SvpgParams {
                 log_std_init: 0.0,
                 actor_output_gain: 0.01,
                 actor_output_activation: Activation::Identity,
+                mean_bound: None,
             },
         }
     }

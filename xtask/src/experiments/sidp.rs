@@ -564,13 +564,23 @@ fn maze_params(method: &str, s: &MazeScale) -> SvpgParams {
     p.critic_adam = AdamParams::with_lr(3e-3);
     p.agent.actor_hidden = vec![32, 32];
     p.agent.critic_hidden = vec![32, 32];
-    // The Gaussian mean squashed into the action box and an initial std of 1:
-    // with an unbounded mean, SVPG-JS's explore phase (its auxiliary reward
-    // is over clipped state-action pairs, where a saturated action is a point
-    // mass) drove the means to about +-3, into the walls, where every sample
-    // clipped to the same move and PPO's exploit phase had no signal left.
+    // An unbounded Gaussian mean held near the action box by a soft bound
+    // (stein-pg's `MeanBound`, rl_games' bound loss: bound 1.1, coefficient
+    // 0.1, chosen on seeds 100 to 119), and an initial std of 1. Unbounded and
+    // unpenalised, SVPG-JS's explore phase (its auxiliary reward is over
+    // clipped state-action pairs, where a saturated action is a point mass)
+    // drove the means to about +-3, into the walls, where every sample clipped
+    // to the same move and PPO's exploit phase had no signal left. Squashed by
+    // tanh, a mean saturated by the explore phase passes 2% of the gradient at
+    // 0.99, and the upper route needs its x-action unlearned below saturation
+    // near the goal: particles lost that route 14% of the time
+    // (docs/stein-sidp.md).
     p.agent.log_std_init = 0.0;
-    p.agent.actor_output_activation = stein_nn::Activation::Tanh;
+    p.agent.actor_output_activation = stein_nn::Activation::Identity;
+    p.agent.mean_bound = Some(stein_pg::MeanBound {
+        bound: 1.1,
+        coef: 0.1,
+    });
     p
 }
 
@@ -715,7 +725,9 @@ fn maze(ctx: &RunCtx) -> Result<Outcome> {
             js_batch: 256,
         },
     );
-    let seed_set = ctx.seeds.at_least(5);
+    // Twenty seeds in the quick profile: the route counts are small integers
+    // per seed, and their thresholds need 20 seeds to hold with a margin.
+    let seed_set = ctx.seeds.at_least(ctx.profile.pick(20, 5));
     let seeds = seed_set.len();
     ctx.progress.set_length(seeds as u64);
     let cells = ctx.over_seeds_in(&seed_set, |seed, rng| {
@@ -821,7 +833,7 @@ fn maze(ctx: &RunCtx) -> Result<Outcome> {
     out.notes.push(format!(
         "{n} particles, PPO (stein-pg's defaults: 4 epochs x 4 minibatches, clip 0.2, GAE 0.95; no entropy bonus) over {} fresh \
          100-step episodes each per iteration, {} iterations, alpha 10 (the paper's), Adam 3e-3, each particle's policy \
-         gradient clipped to norm 0.5, 32-32 tanh, the Gaussian mean squashed by tanh into [-1, 1], initial log-std 0; all particles of a seed start from one shared initial \
+         gradient clipped to norm 0.5, 32-32 tanh, an unbounded Gaussian mean with the soft bound 0.1 mean(relu(|mu| - 1.1)^2) added to the loss, initial log-std 0; all particles of a seed start from one shared initial \
          policy (plus a 1e-3 jitter). SVPG-JS: T 0.5, omega annealed linearly from 1 to 0 over the first {} iterations, then \
          0; the explore gradient clipped to norm 0.5 like the policy gradients; {} density-network steps of {} pairs per \
          particle per iteration. The maze's start and goal sit below the block's middle, so the lower route is the shorter \
