@@ -404,32 +404,29 @@ fn mean_bound_adds_its_penalty_and_gradient_to_every_estimator() -> R {
             want_grad[j] += slope * xj;
         }
     }
-    let run = |agent: &Agent,
-               est: &dyn Fn(&Batch, &PolicyOutputs) -> stein_pg::Result<Losses>|
-     -> Result<(f64, Vec<f32>), Box<dyn std::error::Error>> {
-        let out = agent.evaluate(&obs, &act)?;
-        let batch = Batch {
-            advantages: Tensor::new(&[[1.0f32, -0.5, 0.25]], &dev)?,
-            returns: Tensor::new(&[[0.5f32, 0.1, -0.2]], &dev)?,
-            old_log_probs: out.log_probs.detach(),
-            old_values: out.values.as_ref().ok_or("values")?.detach(),
+    type LossFn<'a> = &'a dyn Fn(&Batch, &PolicyOutputs) -> stein_pg::Result<Losses>;
+    let run =
+        |agent: &Agent, est: LossFn<'_>| -> Result<(f64, Vec<f32>), Box<dyn std::error::Error>> {
+            let out = agent.evaluate(&obs, &act)?;
+            let batch = Batch {
+                advantages: Tensor::new(&[[1.0f32, -0.5, 0.25]], &dev)?,
+                returns: Tensor::new(&[[0.5f32, 0.1, -0.2]], &dev)?,
+                old_log_probs: out.log_probs.detach(),
+                old_values: out.values.as_ref().ok_or("values")?.detach(),
+            };
+            let total = est(&batch, &out)?.total;
+            let g = total.backward()?;
+            let ga = g
+                .get(agent.actor.params())
+                .ok_or("grad")?
+                .flatten_all()?
+                .to_vec1::<f32>()?;
+            Ok((total.to_scalar::<f32>()? as f64, ga))
         };
-        let total = est(&batch, &out)?.total;
-        let g = total.backward()?;
-        let ga = g
-            .get(agent.actor.params())
-            .ok_or("grad")?
-            .flatten_all()?
-            .to_vec1::<f32>()?;
-        Ok((total.to_scalar::<f32>()? as f64, ga))
-    };
     let a2c = A2cParams::default().check()?;
     let ppo = PpoParams::default().check()?;
     let reinforce = ReinforceParams::default().check()?;
-    let estimators: [(
-        &str,
-        &dyn Fn(&Batch, &PolicyOutputs) -> stein_pg::Result<Losses>,
-    ); 3] = [
+    let estimators: [(&str, LossFn<'_>); 3] = [
         ("a2c", &|b, o| a2c.loss(b, o)),
         ("ppo", &|b, o| ppo.loss(b, o)),
         ("reinforce", &|b, o| reinforce.loss(b, o)),
