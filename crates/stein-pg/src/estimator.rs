@@ -209,13 +209,8 @@ impl PolicyGradient for ValidReinforceParams {
         }
         let (policy, value, entropy) = vanilla(batch, out, self.0.normalize_advantage, true)?;
         let value = if self.0.baseline { value } else { None };
-        unclipped_losses(
-            policy,
-            value,
-            entropy,
-            out,
-            (self.0.ent_coef, self.0.vf_coef),
-        )
+        let coefs = (self.0.ent_coef, self.0.vf_coef);
+        unclipped_losses(policy, value, entropy, out, coefs)
     }
 }
 
@@ -235,13 +230,8 @@ impl PolicyGradient for ValidA2cParams {
     fn loss(&self, batch: &Batch, out: &PolicyOutputs) -> Result<Losses> {
         values_of(out, "A2C")?;
         let (policy, value, entropy) = vanilla(batch, out, self.0.normalize_advantage, false)?;
-        unclipped_losses(
-            policy,
-            value,
-            entropy,
-            out,
-            (self.0.ent_coef, self.0.vf_coef),
-        )
+        let coefs = (self.0.ent_coef, self.0.vf_coef);
+        unclipped_losses(policy, value, entropy, out, coefs)
     }
 }
 
