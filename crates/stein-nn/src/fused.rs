@@ -348,27 +348,18 @@ fn split_backward(
         .map(|l| pool::take(n * rows * l.fan_out))
         .collect();
     size_buffers(&mut dz_bufs, layers, n, rows);
-    let mut tasks = Vec::new();
-    for ((i, dz_i), dx_i) in per_particle(&mut dz_bufs, layers, n, rows, (0, rows))
+    // Each particle's input gradient in the same blocks, in the same order as
+    // `per_block`'s tasks.
+    let dx_blocks = dx_rows.into_iter().flat_map(|dx_i| {
+        let chunks = dx_i.map(|d| d.chunks_mut(BLOCK_ROWS * layers[0].fan_in));
+        let mut chunks = chunks.into_iter().flatten();
+        blocks(rows).map(move |_| chunks.next()).collect::<Vec<_>>()
+    });
+    let tasks: Vec<_> = per_block(&mut dz_bufs, layers, n, rows, (0, rows))
         .into_iter()
-        .enumerate()
-        .zip(dx_rows)
-    {
-        let mut chunks: Vec<_> = dz_i
-            .into_iter()
-            .zip(layers)
-            .map(|(buf, l)| buf.chunks_mut(BLOCK_ROWS * l.fan_out))
-            .collect();
-        let mut dx_chunks = dx_i.map(|d| d.chunks_mut(BLOCK_ROWS * layers[0].fan_in));
-        for (b0, _) in blocks(rows) {
-            let block: Option<Vec<&mut [f32]>> = chunks.iter_mut().map(|c| c.next()).collect();
-            let dx_block = dx_chunks.as_mut().and_then(|c| c.next());
-            if let Some(block) = block {
-                tasks.push((i, b0, block, dx_block));
-            }
-        }
-    }
-    tasks.into_par_iter().for_each(|(i, b0, mut dz, mut dx)| {
+        .zip(dx_blocks)
+        .collect();
+    tasks.into_par_iter().for_each(|((i, b0, mut dz), mut dx)| {
         let tape = &tapes[i];
         let (r0, r1) = (b0, (b0 + BLOCK_ROWS).min(rows));
         let br = r1 - r0;
@@ -428,6 +419,36 @@ fn per_particle<'a>(
     out
 }
 
+/// [`per_particle`]'s slices cut further into blocks of [`BLOCK_ROWS`] rows:
+/// `(particle, first row of the block, every layer's slice of the block)`,
+/// particle by particle and block by block.
+fn per_block<'a>(
+    bufs: &'a mut [Vec<f32>],
+    layers: &[Dense],
+    n: usize,
+    total_rows: usize,
+    (r0, rows): (usize, usize),
+) -> Vec<(usize, usize, Vec<&'a mut [f32]>)> {
+    let mut tasks = Vec::new();
+    for (i, outs) in per_particle(bufs, layers, n, total_rows, (r0, rows))
+        .into_iter()
+        .enumerate()
+    {
+        let mut chunks: Vec<_> = outs
+            .into_iter()
+            .zip(layers)
+            .map(|(buf, l)| buf.chunks_mut(BLOCK_ROWS * l.fan_out))
+            .collect();
+        for (b0, _) in blocks(rows) {
+            let block: Option<Vec<&mut [f32]>> = chunks.iter_mut().map(|c| c.next()).collect();
+            if let Some(block) = block {
+                tasks.push((i, b0, block));
+            }
+        }
+    }
+    tasks
+}
+
 /// Sets every layer's buffer to `n * rows * fan_out` entries. Every entry is
 /// written by a forward before it is read, so a buffer that held more keeps
 /// its old values and only a longer one is zero-filled at its end.
@@ -461,23 +482,7 @@ fn forward_rows(
     // One task per particle and block of rows: blocks are independent in the
     // forward, so a single network's big batch also spreads over the pool,
     // and each block computes exactly what it would in a sequential loop.
-    let mut tasks = Vec::new();
-    for (i, outs) in per_particle(bufs, layers, n, total_rows, (r0, rows))
-        .into_iter()
-        .enumerate()
-    {
-        let mut chunks: Vec<_> = outs
-            .into_iter()
-            .zip(layers)
-            .map(|(buf, l)| buf.chunks_mut(BLOCK_ROWS * l.fan_out))
-            .collect();
-        for (b0, _) in blocks(rows) {
-            let block: Option<Vec<&mut [f32]>> = chunks.iter_mut().map(|c| c.next()).collect();
-            if let Some(block) = block {
-                tasks.push((i, b0, block));
-            }
-        }
-    }
+    let tasks = per_block(bufs, layers, n, total_rows, (r0, rows));
     tasks.into_par_iter().for_each(|(i, b0, mut outs)| {
         let br = BLOCK_ROWS.min(rows - b0);
         let start = (i * total_rows + r0 + b0) * input;

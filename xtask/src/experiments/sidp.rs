@@ -546,6 +546,12 @@ fn maze_paths(agent: &Agent, seed: u64) -> Result<Vec<Vec<[f64; 2]>>> {
     Ok(paths)
 }
 
+/// The maze policies' soft bound on their Gaussian mean (see [`maze_params`]).
+const MAZE_MEAN_BOUND: stein_pg::MeanBound = stein_pg::MeanBound {
+    bound: 1.1,
+    coef: 0.1,
+};
+
 /// SVPG's settings for `method`: everything but the method (and, for
 /// SVPG-JS, the repulsion) is the same for the three.
 fn maze_params(method: &str, s: &MazeScale) -> SvpgParams {
@@ -577,10 +583,7 @@ fn maze_params(method: &str, s: &MazeScale) -> SvpgParams {
     // (docs/stein-sidp.md).
     p.agent.log_std_init = 0.0;
     p.agent.actor_output_activation = stein_nn::Activation::Identity;
-    p.agent.mean_bound = Some(stein_pg::MeanBound {
-        bound: 1.1,
-        coef: 0.1,
-    });
+    p.agent.mean_bound = Some(MAZE_MEAN_BOUND);
     p
 }
 
@@ -833,14 +836,20 @@ fn maze(ctx: &RunCtx) -> Result<Outcome> {
     out.notes.push(format!(
         "{n} particles, PPO (stein-pg's defaults: 4 epochs x 4 minibatches, clip 0.2, GAE 0.95; no entropy bonus) over {} fresh \
          100-step episodes each per iteration, {} iterations, alpha 10 (the paper's), Adam 3e-3, each particle's policy \
-         gradient clipped to norm 0.5, 32-32 tanh, an unbounded Gaussian mean with the soft bound 0.1 mean(relu(|mu| - 1.1)^2) added to the loss, initial log-std 0; all particles of a seed start from one shared initial \
+         gradient clipped to norm 0.5, 32-32 tanh, an unbounded Gaussian mean with the soft bound {} mean(relu(|mu| - {})^2) added to the loss, initial log-std 0; all particles of a seed start from one shared initial \
          policy (plus a 1e-3 jitter). SVPG-JS: T 0.5, omega annealed linearly from 1 to 0 over the first {} iterations, then \
          0; the explore gradient clipped to norm 0.5 like the policy gradients; {} density-network steps of {} pairs per \
          particle per iteration. The maze's start and goal sit below the block's middle, so the lower route is the shorter \
          (about 27 steps against 34). A particle's route is the side of the block its deterministic path got past \
          (route_past_block; `none`: it never got past); a `*` marks a path that reaches the goal; *_routes counts \
          only those (a route is taken when the final policy reaches the goal by it), *_past_block_routes all.",
-        scale.envs, scale.iterations, scale.omega_iterations, scale.js_steps, scale.js_batch
+        scale.envs,
+        scale.iterations,
+        MAZE_MEAN_BOUND.coef,
+        MAZE_MEAN_BOUND.bound,
+        scale.omega_iterations,
+        scale.js_steps,
+        scale.js_batch
     ));
     Ok(out)
 }
