@@ -574,8 +574,87 @@ pub fn results_page(from: &Path, paper: Option<&Path>, to: &Path) -> Result<()> 
     page.push_str(&page_body(&report, from, docs, &docs.join("results"), "")?);
     if let Some(dir) = paper {
         page.push_str(&paper_section(dir, docs)?);
+        page.push_str(&profile_comparison(from, dir)?);
     }
     write_atomic(to, page.as_bytes())
+}
+
+/// Reads `dir/NAME/summary.json` of every experiment the sweep in `dir` ran
+/// (its `sweep.json`), skipping experiments without a summary yet.
+fn summaries(dir: &Path) -> Result<Vec<(String, Value)>> {
+    let read_json = |path: &Path| -> Result<Value> {
+        let bytes = std::fs::read(path).map_err(XtaskError::io(path))?;
+        serde_json::from_slice(&bytes)
+            .map_err(|e| XtaskError::Usage(format!("{}: {e}", path.display())))
+    };
+    let sweep = read_json(&dir.join("sweep.json"))?;
+    let names = sweep["experiments"].as_array().cloned().unwrap_or_default();
+    let mut out = Vec::new();
+    for name in names.iter().filter_map(Value::as_str) {
+        let path = dir.join(name).join("summary.json");
+        if path.is_file() {
+            out.push((name.to_string(), read_json(&path)?));
+        }
+    }
+    Ok(out)
+}
+
+/// How far the quick profile's figures sit from the paper profile's: for every
+/// experiment both sweeps ran, each metric they share, side by side with the
+/// difference and the paper's published figure where there is one, under the
+/// settings that differ between the two profiles.
+fn profile_comparison(quick: &Path, paper: &Path) -> Result<String> {
+    let paper_runs = summaries(paper)?;
+    let mut s = String::from(
+        "\n# Quick profile against the paper profile\n\nFor every experiment in both sweeps above: each metric of the \
+         quick profile beside the same metric of the paper profile, their difference, and the published figure where \
+         the paper gives one. The settings that differ between the two profiles head each table.\n",
+    );
+    let mut any = false;
+    for (name, q) in summaries(quick)? {
+        let Some((_, p)) = paper_runs.iter().find(|(n, _)| *n == name) else {
+            continue;
+        };
+        any = true;
+        let _ = write!(s, "\n## {name} (quick against paper profile)\n\n");
+        let seeds = |v: &Value| v["seeds"].as_array().map_or(0, Vec::len);
+        let _ = writeln!(s, "Seeds: quick {}, paper profile {}.", seeds(&q), seeds(p));
+        let (qc, pc) = (&q["config"], &p["config"]);
+        let mut differing = Vec::new();
+        if let Some(keys) = qc.as_object() {
+            for (k, v) in keys {
+                if pc.get(k).is_some_and(|w| w != v) {
+                    differing.push(format!("`{k}` {v} against {}", pc[k]));
+                }
+            }
+        }
+        if !differing.is_empty() {
+            let _ = writeln!(
+                s,
+                "Settings (quick against paper profile): {}.",
+                differing.join(", ")
+            );
+        }
+        s.push_str("\n| metric | quick | paper profile | quick - paper profile | published |\n|---|---|---|---|---|\n");
+        let (qm, pm) = (&q["metrics"], &p["metrics"]);
+        for (key, qv) in qm.as_object().into_iter().flatten() {
+            let (Some(qv), Some(pv)) = (qv.as_f64(), pm.get(key).and_then(Value::as_f64)) else {
+                continue;
+            };
+            let published = p["paper"]
+                .get(key)
+                .and_then(Value::as_f64)
+                .map_or(String::new(), fmt_num);
+            let _ = writeln!(
+                s,
+                "| {key} | {} | {} | {} | {published} |",
+                fmt_num(qv),
+                fmt_num(pv),
+                fmt_num(qv - pv)
+            );
+        }
+    }
+    Ok(if any { s } else { String::new() })
 }
 
 fn read_report(dir: &Path) -> Result<String> {
@@ -928,6 +1007,15 @@ mod tests {
             );
             std::fs::write(dir.join("report.md"), report).unwrap();
         }
+        // Both sweeps ran exp-a: one shared metric, one setting differs.
+        for (dir, value, agents, seeds) in [(&quick, 3.0, 8, "[0]"), (&paper, 5.5, 16, "[0, 1]")] {
+            std::fs::write(dir.join("sweep.json"), br#"{"experiments": ["exp-a"]}"#).unwrap();
+            let summary = format!(
+                r#"{{"seeds": {seeds}, "config": {{"agents": {agents}, "lr": 1}},
+                    "metrics": {{"m": {value}, "only_{agents}": 1}}, "paper": {{"m": 7}}}}"#
+            );
+            std::fs::write(dir.join("exp-a").join("summary.json"), summary).unwrap();
+        }
         for c in ["c0-x-s0.json", "c0-x-s1.json", "c0-x-s2.json"] {
             std::fs::write(paper.join("exp-a").join("cells").join(c), b"{}").unwrap();
         }
@@ -964,6 +1052,19 @@ mod tests {
             text.contains("| exp-a | 3 | 2 | 0.07 | 3.0 | 1.0 to 3.0 |"),
             "{text}"
         );
+        // The comparison: the shared metric only, with difference and paper.
+        assert!(
+            text.contains("\n# Quick profile against the paper profile\n"),
+            "{text}"
+        );
+        assert!(text.contains("Seeds: quick 1, paper profile 2."), "{text}");
+        assert!(text.contains("`agents` 8 against 16"), "{text}");
+        assert!(!text.contains("`lr`"), "{text}");
+        assert!(
+            text.contains("| m | 3.000 | 5.500 | -2.500 | 7.000 |"),
+            "{text}"
+        );
+        assert!(!text.contains("only_"), "{text}");
         let _ = std::fs::remove_dir_all(&root);
     }
 

@@ -1,5 +1,5 @@
-//! What a trained swing-up policy does: trains Independent A2C agents at the
-//! paper's per-agent scale (10,000 samples per iteration, the paper's 100-50-25
+//! What a trained swing-up policy does: trains A2C agents (Independent by
+//! default, or SVPG or Joint) at the paper's per-agent scale (10,000 samples per iteration, the paper's 100-50-25
 //! tanh Gaussian policy, GAE lambda 1, gamma 0.99), then runs each agent's
 //! deterministic policy from four fixed resets and prints, per episode, the
 //! return, how many steps the pole spent upright (`cos th > 0.95`), the total
@@ -12,13 +12,19 @@
 //! returns stall.
 //!
 //! Run: `cargo run --release -p stein-svpg --example swingup_behaviour -- \
-//!   [iterations 1000] [agents 2] [adam step 1e-3] [seed 100] [initial log-std 0]`
+//!   [iterations 1000] [agents 2] [adam step 1e-3] [seed 100] [initial log-std 0] \
+//!   [method independent|svpg|joint] [objective return|per-sample]`
+//!
+//! `per-sample` is the scale of `grad J` in the SVPG authors' released code
+//! (the mean over samples, not the trajectory return), with their bandwidth
+//! scale 0.5; see `Objective` and docs/stein-svpg.md.
 
 use candle_core::{Device, Tensor};
 use rand::SeedableRng;
 use stein_envs::env::Action;
+use stein_kernels::{Bandwidth, MedianHeuristic};
 use stein_pg::A2cParams;
-use stein_svpg::{Method, Svpg, SvpgParams};
+use stein_svpg::{Method, Objective, Svpg, SvpgParams};
 
 const ENV: &str = "RllabCartpoleSwingup-v0";
 const HORIZON: usize = 500;
@@ -39,10 +45,31 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let lr: f64 = arg(&args, 3, 1e-3)?;
     let seed: u64 = arg(&args, 4, 100)?;
     let log_std_init: f64 = arg(&args, 5, 0.0)?;
+    let method = match args.get(6).map(String::as_str) {
+        None | Some("independent") => Method::Independent,
+        Some("svpg") => Method::Svpg,
+        Some("joint") => Method::Joint,
+        Some(other) => {
+            return Err(format!("argument 6 ({other:?}): independent, svpg or joint").into())
+        }
+    };
+    let (objective, bandwidth) = match args.get(7).map(String::as_str) {
+        None | Some("return") => (Objective::Return, Bandwidth::default()),
+        Some("per-sample") => (
+            Objective::PerSample,
+            Bandwidth::Median(MedianHeuristic {
+                scale: 0.5,
+                ..MedianHeuristic::default()
+            }),
+        ),
+        Some(other) => return Err(format!("argument 7 ({other:?}): return or per-sample").into()),
+    };
 
     let mut params = SvpgParams {
-        method: Method::Independent,
+        method,
         num_particles: agents,
+        objective,
+        bandwidth,
         ..SvpgParams::default()
     };
     params.policy_adam.lr = lr;
@@ -66,25 +93,27 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
 
     let agent = run.agent();
+    // Joint trains one policy on every agent's samples.
+    let policies = if method == Method::Joint { 1 } else { agents };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     for episode in 0..4u64 {
-        let mut envs = (0..agents)
+        let mut envs = (0..policies)
             .map(|_| stein_envs::registry::make(ENV))
             .collect::<Result<Vec<_>, _>>()?;
-        let mut obs = vec![[0f32; 4]; agents];
+        let mut obs = vec![[0f32; 4]; policies];
         for (env, o) in envs.iter_mut().zip(obs.iter_mut()) {
             env.reset_into(Some(1_000 + episode), o)?;
         }
         let mut angle: Vec<f64> = envs.iter().map(|e| e.state()[2]).collect();
-        let (mut ret, mut upright) = (vec![0.0; agents], vec![0usize; agents]);
+        let (mut ret, mut upright) = (vec![0.0; policies], vec![0usize; policies]);
         // Total angle the pole swept, in either direction.
-        let mut swept = vec![0.0; agents];
-        let (mut done, mut left_track) = (vec![false; agents], vec![false; agents]);
+        let mut swept = vec![0.0; policies];
+        let (mut done, mut left_track) = (vec![false; policies], vec![false; policies]);
         for _ in 0..HORIZON {
             let flat: Vec<f32> = obs.iter().flatten().copied().collect();
-            let batch = Tensor::from_vec(flat, (agents, 1, 4), &Device::Cpu)?;
+            let batch = Tensor::from_vec(flat, (policies, 1, 4), &Device::Cpu)?;
             let (actions, _) = agent.act(&batch, &mut rng, true)?;
-            for k in 0..agents {
+            for k in 0..policies {
                 if done[k] {
                     continue;
                 }
@@ -99,7 +128,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 left_track[k] = info.terminated;
             }
         }
-        for k in 0..agents {
+        for k in 0..policies {
             let s = envs[k].state();
             println!(
                 "reset {episode}, agent {k}: return {:.1}, upright {} of {HORIZON} steps, swept {:.1} turns, \
