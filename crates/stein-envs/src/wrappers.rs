@@ -7,6 +7,7 @@
 //! | [`RewardScale`] | multiplies the reward by a constant |
 //! | [`NormalizeObservation`] | standardises observations with running mean and variance (Gymnasium's `NormalizeObservation`) |
 //! | [`EpisodeStats`] | records the return and length of finished episodes (Gymnasium's `RecordEpisodeStatistics`) |
+//! | [`InitialStates`] | starts every episode from a state drawn from a fixed list (e.g. another simulator's start states) |
 //!
 //! Order matters as in Gymnasium: put [`EpisodicReward`] and [`EpisodeStats`]
 //! outside [`TimeLimit`] so that a truncation ends their episode too. All wrappers
@@ -15,6 +16,10 @@
 //! `set_state`.
 
 use std::collections::VecDeque;
+use std::sync::Arc;
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
 
 use crate::env::{Action, Env, StepInfo};
 use crate::error::{EnvError, Result};
@@ -511,6 +516,77 @@ impl<E: Env> Env for EpisodeStats<E> {
             self.len = 0;
         }
         Ok(info)
+    }
+
+    fn observe_into(&self, obs: &mut [f32]) -> Result<()> {
+        self.inner.observe_into(obs)
+    }
+}
+
+/// Starts every episode from a state drawn uniformly from a fixed list, set
+/// through the inner env's `set_state` after its own reset (so the inner env's
+/// episode bookkeeping, such as a [`TimeLimit`]'s step count, restarts as
+/// usual). The list is shared (`Arc`) so that many env copies hold one.
+///
+/// The draw uses the wrapper's own RNG, reseeded by `reset(Some(seed))` as the
+/// inner env's is, so a seeded reset gives the same start state every time.
+#[derive(Debug, Clone)]
+pub struct InitialStates<E> {
+    inner: E,
+    states: Arc<[Vec<f64>]>,
+    rng: ChaCha8Rng,
+}
+
+impl<E: Env> InitialStates<E> {
+    /// Wraps `inner`. `states` must be non-empty, every state as long as
+    /// `inner.state()` and finite; `seed` seeds the draws until a seeded reset.
+    pub fn new(inner: E, states: Arc<[Vec<f64>]>, seed: u64) -> Result<Self> {
+        let dim = inner.state().len();
+        if states.is_empty() {
+            return Err(EnvError::InvalidParam {
+                name: "states",
+                reason: "the list of initial states is empty".into(),
+            });
+        }
+        for (i, s) in states.iter().enumerate() {
+            if s.len() != dim || !s.iter().all(|v| v.is_finite()) {
+                return Err(EnvError::InvalidParam {
+                    name: "states",
+                    reason: format!(
+                        "state {i} must be {dim} finite numbers (the inner env's state), got {s:?}"
+                    ),
+                });
+            }
+        }
+        Ok(Self {
+            inner,
+            states,
+            rng: crate::validate::rng_from_seed(seed),
+        })
+    }
+
+    inner_access!();
+}
+
+impl<E: Env> Env for InitialStates<E> {
+    delegate_common!();
+
+    fn observation_space(&self) -> &Space {
+        self.inner.observation_space()
+    }
+
+    fn reset_into(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<()> {
+        self.inner.reset_into(seed, obs)?;
+        if let Some(seed) = seed {
+            self.rng = crate::validate::rng_from_seed(seed);
+        }
+        let i = self.rng.random_range(0..self.states.len());
+        self.inner.set_state(&self.states[i])?;
+        self.inner.observe_into(obs)
+    }
+
+    fn step_into(&mut self, action: Action<'_>, obs: &mut [f32]) -> Result<StepInfo> {
+        self.inner.step_into(action, obs)
     }
 
     fn observe_into(&self, obs: &mut [f32]) -> Result<()> {

@@ -1,7 +1,9 @@
 //! Wrappers over the classic envs.
 
+use std::sync::Arc;
 use stein_envs::wrappers::{
-    EpisodeStats, EpisodicReward, NormalizeObservation, RewardScale, RunningMeanStd, TimeLimit,
+    EpisodeStats, EpisodicReward, InitialStates, NormalizeObservation, RewardScale, RunningMeanStd,
+    TimeLimit,
 };
 use stein_envs::{Action, CartPole, Env, EnvError, Pendulum};
 
@@ -209,4 +211,66 @@ fn wrappers_stack_and_delegate_state() {
     assert_eq!(n, 10);
     // The episodic reward passed to the statistics: the return is the sum.
     assert_eq!(env.last().unwrap().ret, 10.0);
+}
+
+/// Every reset starts from one of the listed states (observed as that state),
+/// a seeded reset always from the same one, and the episode then runs on from
+/// it under the inner env's dynamics with its time limit restarted.
+#[test]
+fn initial_states_start_each_episode_from_a_listed_state() {
+    let list: Arc<[Vec<f64>]> = vec![
+        vec![0.1, 0.0, 0.02, 0.0],
+        vec![-0.2, 0.5, -0.03, 0.1],
+        vec![0.0, -0.4, 0.05, -0.2],
+    ]
+    .into();
+    let mut env =
+        InitialStates::new(TimeLimit::new(CartPole::new(), 3).unwrap(), list.clone(), 7).unwrap();
+    let mut seen = [false; 3];
+    for episode in 0..40 {
+        let obs = env.reset(None).unwrap();
+        let state = env.state();
+        let i = list
+            .iter()
+            .position(|s| *s == state)
+            .expect("a listed state");
+        seen[i] = true;
+        let expected: Vec<f32> = state.iter().map(|&v| v as f32).collect();
+        assert_eq!(obs, expected, "episode {episode}");
+        for step in 1..=3 {
+            let t = env.step(push(step)).unwrap();
+            assert_eq!(t.truncated, step == 3);
+            assert_ne!(env.state(), state);
+            if t.terminated {
+                break;
+            }
+        }
+    }
+    assert!(
+        seen.iter().all(|&s| s),
+        "40 draws from 3 states reach all: {seen:?}"
+    );
+    let first = {
+        env.reset(Some(5)).unwrap();
+        env.state()
+    };
+    env.reset(None).unwrap();
+    env.reset(Some(5)).unwrap();
+    assert_eq!(env.state(), first);
+}
+
+#[test]
+fn initial_states_reject_an_empty_short_or_non_finite_list() {
+    let make = |states: Vec<Vec<f64>>| InitialStates::new(CartPole::new(), states.into(), 0);
+    for bad in [
+        vec![],
+        vec![vec![0.0; 3]],
+        vec![vec![0.0, f64::NAN, 0.0, 0.0]],
+    ] {
+        assert!(matches!(
+            make(bad),
+            Err(EnvError::InvalidParam { name: "states", .. })
+        ));
+    }
+    assert!(make(vec![vec![0.0; 4]]).is_ok());
 }

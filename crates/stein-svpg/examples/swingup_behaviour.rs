@@ -13,7 +13,13 @@
 //!
 //! Run: `cargo run --release -p stein-svpg --example swingup_behaviour -- \
 //!   [iterations 1000] [agents 2] [adam step 1e-3] [seed 100] [initial log-std 0] \
-//!   [method independent|svpg|joint] [objective return|per-sample]`
+//!   [method independent|svpg|joint] [objective return|per-sample] [actor output gain 0.01] \
+//!   [initial states CSV]`
+//!
+//! With a CSV of initial states (one `x,xd,th,thd` per line), every training
+//! and test episode starts from a state drawn from it (stein-envs'
+//! `InitialStates`); `crates/stein-envs/scripts/rllab_cartpole_box2d.py --table`
+//! writes the states rllab's Box2D cart-pole is in after its first step.
 //!
 //! `per-sample` is the scale of `grad J` in the SVPG authors' released code
 //! (the mean over samples, not the trajectory return), with their bandwidth
@@ -21,10 +27,14 @@
 
 use candle_core::{Device, Tensor};
 use rand::SeedableRng;
+use std::sync::Arc;
 use stein_envs::env::Action;
+use stein_envs::wrappers::InitialStates;
+use stein_envs::{Env, VecEnv};
+use stein_kernels::Rbf;
 use stein_kernels::{Bandwidth, MedianHeuristic};
 use stein_pg::A2cParams;
-use stein_svpg::{Method, Objective, Svpg, SvpgParams};
+use stein_svpg::{KernelRepulsion, Method, Objective, Svpg, SvpgParams};
 
 const ENV: &str = "RllabCartpoleSwingup-v0";
 const HORIZON: usize = 500;
@@ -65,6 +75,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Some(other) => return Err(format!("argument 7 ({other:?}): return or per-sample").into()),
     };
 
+    let actor_output_gain: f64 = arg(&args, 8, 0.01)?;
+    let initial_states: Option<Arc<[Vec<f64>]>> = match args.get(9) {
+        None => None,
+        Some(path) => Some(read_states(path)?.into()),
+    };
+    // An env copy, starting from the listed states where there are some.
+    let make_env = |k: u64| -> Result<Box<dyn Env>, Box<dyn std::error::Error>> {
+        let env = stein_envs::registry::make(ENV)?;
+        Ok(match &initial_states {
+            Some(states) => Box::new(InitialStates::new(env, states.clone(), seed ^ (k << 32))?),
+            None => env,
+        })
+    };
+
     let mut params = SvpgParams {
         method,
         num_particles: agents,
@@ -74,13 +98,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     params.policy_adam.lr = lr;
     params.agent.log_std_init = log_std_init;
+    params.agent.actor_output_gain = actor_output_gain;
     let a2c = A2cParams {
         gamma: 0.99,
         gae_lambda: 1.0,
         normalize_advantage: true,
         ..A2cParams::default()
     };
-    let mut run = Svpg::new(ENV, &params.check()?, a2c.check()?, seed)?;
+    let params = params.check()?;
+    let copies = params.agents() * params.envs_per_agent();
+    let venv = VecEnv::new(
+        (0..copies as u64)
+            .map(&make_env)
+            .collect::<Result<_, _>>()?,
+    )?;
+    let repulsion = KernelRepulsion::new(Rbf::new(params.get().bandwidth)?);
+    let mut run = Svpg::on_vec_env(venv, &params, a2c.check()?, repulsion, seed)?;
     for i in 1..=iterations {
         let s = run.step()?;
         if i % 100 == 0 || i == iterations {
@@ -98,7 +131,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     for episode in 0..4u64 {
         let mut envs = (0..policies)
-            .map(|_| stein_envs::registry::make(ENV))
+            .map(|k| make_env(1_000 + k as u64))
             .collect::<Result<Vec<_>, _>>()?;
         let mut obs = vec![[0f32; 4]; policies];
         for (env, o) in envs.iter_mut().zip(obs.iter_mut()) {
@@ -142,4 +175,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     Ok(())
+}
+
+/// The rows of a CSV of `x,xd,th,thd` states.
+fn read_states(path: &str) -> Result<Vec<Vec<f64>>, Box<dyn std::error::Error>> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{path}: {e}"))?;
+    text.lines()
+        .filter(|l| !l.trim().is_empty())
+        .enumerate()
+        .map(|(i, line)| {
+            line.split(',')
+                .map(|v| v.trim().parse::<f64>())
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(|e| format!("{path} line {}: {e}", i + 1).into())
+        })
+        .collect()
 }

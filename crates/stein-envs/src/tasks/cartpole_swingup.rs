@@ -23,6 +23,10 @@
 //! (Duan et al. 2016, "Benchmarking Deep Reinforcement Learning for Continuous
 //! Control", arXiv 1604.06778; rllab's `cartpole_swingup_env.py`); Box2D solves
 //! the pin joint iteratively, so the two agree closely but not bit for bit.
+//! Measured against rllab's world rebuilt in pybox2d 2.3.10
+//! (`scripts/rllab_cartpole_box2d.py`, 1580 steps under random forces from
+//! Box2D's own states): one step differs by 0.0004 m/s in `xd`, 0.002 rad in
+//! `th` and 0.024 rad/s in `thd` on average (at most 0.007, 0.026 and 0.29).
 //!
 //! # Constants and their sources (rllab's `cartpole.xml.mako` and Box2D)
 //!
@@ -51,8 +55,13 @@
 //!   `th ~ U(pi - 1, pi + 1)` (hanging), `thd ~ U(-3, 3)`; reward after the
 //!   step `-100` if done, else `cos th`; done when `|x| > 3`.
 //!   **Reset simplification:** rllab's reset moves the cart body but not the
-//!   pole body, and Box2D snaps the two together during the first step; here the
-//!   reduced state is sampled directly from the distribution above.
+//!   pole body (and leaves the pole's linear velocity at 0), and Box2D snaps the
+//!   two together during the first step; here the reduced state is sampled
+//!   directly from the distribution above. The snap is not small: in the
+//!   pybox2d rebuild the pole is above horizontal after rllab's first step in
+//!   31% of resets (never at the sampled state) and within 1 rad of upright in
+//!   4%. `scripts/rllab_cartpole_box2d.py --table FILE` writes such post-snap
+//!   states, and [`crate::wrappers::InitialStates`] starts episodes from them.
 //! * [`CartpoleTask::Balance`]: reset `U(+-0.05 * (2.4, 4, 0.2, 4))` on
 //!   `(x, xd, th, thd)`; reward `10 - (1 - cos th) - 1e-5 F^2` while alive and 0
 //!   on the step that ends the episode (rllab multiplies every term by
