@@ -618,7 +618,12 @@ fn profile_comparison(quick: &Path, paper: &Path) -> Result<String> {
         any = true;
         let _ = write!(s, "\n## {name} (quick against paper profile)\n\n");
         let seeds = |v: &Value| v["seeds"].as_array().map_or(0, Vec::len);
-        let _ = writeln!(s, "Seeds: quick {}, paper profile {}.", seeds(&q), seeds(p));
+        let _ = writeln!(
+            s,
+            "Seeds: quick {}, paper profile {}.\n",
+            seeds(&q),
+            seeds(p)
+        );
         let (qc, pc) = (&q["config"], &p["config"]);
         let mut differing = Vec::new();
         if let Some(keys) = qc.as_object() {
@@ -631,11 +636,11 @@ fn profile_comparison(quick: &Path, paper: &Path) -> Result<String> {
         if !differing.is_empty() {
             let _ = writeln!(
                 s,
-                "Settings (quick against paper profile): {}.",
+                "Settings (quick against paper profile): {}.\n",
                 differing.join(", ")
             );
         }
-        s.push_str("\n| metric | quick | paper profile | quick - paper profile | published |\n|---|---|---|---|---|\n");
+        s.push_str("| metric | quick | paper profile | quick - paper profile | published |\n|---|---|---|---|---|\n");
         let (qm, pm) = (&q["metrics"], &p["metrics"]);
         for (key, qv) in qm.as_object().into_iter().flatten() {
             let (Some(qv), Some(pv)) = (qv.as_f64(), pm.get(key).and_then(Value::as_f64)) else {
