@@ -579,21 +579,22 @@ pub fn results_page(from: &Path, paper: Option<&Path>, to: &Path) -> Result<()> 
     write_atomic(to, page.as_bytes())
 }
 
+/// A JSON file's contents, or a usage error naming the file.
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+    let bytes = std::fs::read(path).map_err(XtaskError::io(path))?;
+    serde_json::from_slice(&bytes)
+        .map_err(|e| XtaskError::Usage(format!("{}: {e}", path.display())))
+}
+
 /// Reads `dir/NAME/summary.json` of every experiment the sweep in `dir` ran
-/// (its `sweep.json`), skipping experiments without a summary yet.
+/// (its manifest, `sweep.json`), skipping experiments without a summary yet.
 fn summaries(dir: &Path) -> Result<Vec<(String, Value)>> {
-    let read_json = |path: &Path| -> Result<Value> {
-        let bytes = std::fs::read(path).map_err(XtaskError::io(path))?;
-        serde_json::from_slice(&bytes)
-            .map_err(|e| XtaskError::Usage(format!("{}: {e}", path.display())))
-    };
-    let sweep = read_json(&dir.join("sweep.json"))?;
-    let names = sweep["experiments"].as_array().cloned().unwrap_or_default();
     let mut out = Vec::new();
-    for name in names.iter().filter_map(Value::as_str) {
-        let path = dir.join(name).join("summary.json");
+    for name in crate::read_manifest(dir)?.experiments {
+        let path = dir.join(&name).join("summary.json");
         if path.is_file() {
-            out.push((name.to_string(), read_json(&path)?));
+            let summary = read_json(&path)?;
+            out.push((name, summary));
         }
     }
     Ok(out)
@@ -800,10 +801,10 @@ fn wall_time_table(dir: &Path) -> Result<String> {
             .unwrap_or_default();
         let cells = crate::sweep::stored_cells(dir, &name)?.len();
         let path = exp.join(crate::sweep::CELL_SECONDS_FILE);
-        let times: std::collections::BTreeMap<String, f64> = match std::fs::read(&path) {
-            Ok(bytes) => serde_json::from_slice(&bytes)
-                .map_err(|e| XtaskError::Usage(format!("{}: {e}", path.display())))?,
-            Err(_) => Default::default(),
+        let times: std::collections::BTreeMap<String, f64> = if path.is_file() {
+            read_json(&path)?
+        } else {
+            Default::default()
         };
         let mut t: Vec<f64> = times.values().copied().filter(|v| v.is_finite()).collect();
         t.sort_by(f64::total_cmp);
@@ -1014,7 +1015,11 @@ mod tests {
         }
         // Both sweeps ran exp-a: one shared metric, one setting differs.
         for (dir, value, agents, seeds) in [(&quick, 3.0, 8, "[0]"), (&paper, 5.5, 16, "[0, 1]")] {
-            std::fs::write(dir.join("sweep.json"), br#"{"experiments": ["exp-a"]}"#).unwrap();
+            let manifest = format!(
+                r#"{{"experiments": ["exp-a"], "profile": "quick", "seeds": {seeds}, "shard": null,
+                    "commit": "abc", "command": "cargo xtask reproduce exp-a"}}"#
+            );
+            std::fs::write(dir.join("sweep.json"), manifest).unwrap();
             let summary = format!(
                 r#"{{"seeds": {seeds}, "config": {{"agents": {agents}, "lr": 1}},
                     "metrics": {{"m": {value}, "only_{agents}": 1}}, "paper": {{"m": 7}}}}"#

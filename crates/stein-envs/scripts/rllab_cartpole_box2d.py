@@ -62,11 +62,16 @@ def rllab_reset(world, cart, pole, initial, s):
     pole.angle, pole.angularVelocity = th, thd
 
 
+def observe(cart, pole):
+    """rllab's observation (x, xd, th, thd): the XML's four `state` entries."""
+    return np.array([cart.position[0], cart.linearVelocity[0], pole.angle, pole.angularVelocity])
+
+
 def box2d_step(world, cart, pole, force):
     force = float(np.clip(force, -10, 10))
     cart.ApplyForce(cart.GetWorldVector((force, 0)), cart.GetWorldPoint((0, 0)), True)
     world.Step(DT, 8, 3)
-    return np.array([cart.position[0], cart.linearVelocity[0], pole.angle, pole.angularVelocity])
+    return observe(cart, pole)
 
 
 def reduced_step(s, force):
@@ -97,8 +102,7 @@ def main():
         rllab_reset(world, cart, pole, initial, reset_sample(rng))
         for t in range(200):
             force = rng.uniform(-10, 10)
-            before = np.array([cart.position[0], cart.linearVelocity[0], pole.angle,
-                               pole.angularVelocity])
+            before = observe(cart, pole)
             after = box2d_step(world, cart, pole, force)
             if t >= 5:
                 errors.append(np.abs(after - reduced_step(before, force)))
