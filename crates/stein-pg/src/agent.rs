@@ -80,6 +80,46 @@ pub struct AgentSpec {
     /// A soft bound on a Gaussian mean, added to every estimator's loss
     /// (`None`: no bound).
     pub mean_bound: Option<MeanBound>,
+    /// How the weight matrices are drawn.
+    pub weight_init: WeightInit,
+}
+
+/// How an agent's weight matrices are drawn (biases start at 0 either way).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum WeightInit {
+    /// CleanRL's `layer_init`: orthogonal, gain sqrt(2) on the hidden layers,
+    /// `actor_output_gain` on the actor's output and 1 on the critic's.
+    #[default]
+    Orthogonal,
+    /// rllab's MLP (Duan et al. 2016; lasagne's `GlorotUniform`, which the SVPG
+    /// authors' policies use): Glorot-uniform on every layer, gain 1 on the
+    /// hidden layers and the critic's output, `actor_output_gain` on the
+    /// actor's output (1 in rllab).
+    GlorotUniform,
+}
+
+impl WeightInit {
+    /// The hidden layers' and the actor's and critic's output layers' draws.
+    fn draws(self, actor_output_gain: f64) -> (Init, Init, Init) {
+        match self {
+            WeightInit::Orthogonal => (
+                Init::Orthogonal {
+                    gain: std::f64::consts::SQRT_2,
+                },
+                Init::Orthogonal {
+                    gain: actor_output_gain,
+                },
+                Init::Orthogonal { gain: 1.0 },
+            ),
+            WeightInit::GlorotUniform => (
+                Init::XavierUniform { gain: 1.0 },
+                Init::XavierUniform {
+                    gain: actor_output_gain,
+                },
+                Init::XavierUniform { gain: 1.0 },
+            ),
+        }
+    }
 }
 
 /// The penalty `coef * mean(relu(mu - bound)^2 + relu(-bound - mu)^2)` on a
@@ -105,6 +145,7 @@ impl Default for AgentSpec {
             actor_output_gain: 0.01,
             actor_output_activation: Activation::Identity,
             mean_bound: None,
+            weight_init: WeightInit::Orthogonal,
         }
     }
 }
@@ -166,7 +207,8 @@ impl Agent {
                 });
             }
         }
-        let gain = std::f64::consts::SQRT_2;
+        let (hidden_init, actor_output_init, critic_output_init) =
+            spec.weight_init.draws(spec.actor_output_gain);
         let extra = match kind {
             ActionKind::Discrete(_) => 0,
             ActionKind::Gaussian { .. } => kind.act_dim(),
@@ -174,18 +216,13 @@ impl Agent {
         let actor_spec = MlpSpec::new(obs_dim, &spec.actor_hidden, kind.output_dim())
             .activation(spec.activation)
             .output_activation(spec.actor_output_activation)
-            .init(
-                Init::Orthogonal { gain },
-                Init::Orthogonal {
-                    gain: spec.actor_output_gain,
-                },
-            )
+            .init(hidden_init, actor_output_init)
             .extra(extra, spec.log_std_init);
         let actor = Ensemble::new(actor_spec, n, rng, device)?;
         let critic = if spec.critic {
             let s = MlpSpec::new(obs_dim, &spec.critic_hidden, 1)
                 .activation(spec.activation)
-                .init(Init::Orthogonal { gain }, Init::Orthogonal { gain: 1.0 });
+                .init(hidden_init, critic_output_init);
             Some(Ensemble::new(s, n, rng, device)?)
         } else {
             None

@@ -53,6 +53,7 @@ impl RolloutTensors {
                 returns: s(&self.batch.returns)?,
                 old_log_probs: s(&self.batch.old_log_probs)?,
                 old_values: s(&self.batch.old_values)?,
+                weights: self.batch.weights.as_ref().map(s).transpose()?,
             },
         })
     }
@@ -78,6 +79,7 @@ pub fn rollout_tensors<P: PolicyGradient + ?Sized>(
             returns: row(&targets.returns)?,
             old_log_probs: row(&r.log_probs)?,
             old_values: row(&r.values)?,
+            weights: r.weights.as_deref().map(row).transpose()?,
         },
     })
 }

@@ -6,7 +6,7 @@
 //! (particles x rows); losses are means over each particle's rows, `[n]`, so the
 //! backward of their sum gives each particle its own gradient in its row.
 
-use candle_core::{Tensor, D};
+use candle_core::Tensor;
 
 use crate::agent::PolicyOutputs;
 use crate::error::{PgError, Result};
@@ -30,6 +30,11 @@ pub struct Batch {
     pub old_log_probs: Tensor,
     /// Critic values when collected.
     pub old_values: Tensor,
+    /// Sample weights (`None`: all 1): every mean over a particle's rows, the
+    /// advantages' standardisation included, weighs row `j` by `weights[i][j]`
+    /// ([`crate::Rollout::keep_first_episodes`] gives 0/1 weights). The agent's
+    /// mean-bound penalty stays a plain mean.
+    pub weights: Option<Tensor>,
 }
 
 /// Per-particle losses `[n]` and the scalar to backpropagate.
@@ -82,6 +87,36 @@ pub fn normalize_rows(x: &Tensor) -> Result<Tensor> {
     }
     let std = (centred.sqr()?.sum_keepdim(1)? / (m - 1) as f64)?.sqrt()?;
     Ok(centred.broadcast_div(&(std + 1e-8)?)?)
+}
+
+/// [`normalize_rows`] with sample weights `[n, M]` (`None`: exactly
+/// `normalize_rows`). With 0/1 weights it standardises each row by the mean
+/// and unbiased std of its entries of weight 1 (`sum w - 1` in the variance);
+/// rows whose weights sum to 1 or less are only centred.
+pub fn normalize_rows_weighted(x: &Tensor, weights: Option<&Tensor>) -> Result<Tensor> {
+    let Some(w) = weights else {
+        return normalize_rows(x);
+    };
+    let count = w.sum_keepdim(1)?;
+    let centred = x.broadcast_sub(&mean_rows_keepdim(x, weights)?)?;
+    let dof = (&count - 1.0)?.maximum(1.0)?;
+    let std = (centred.sqr()? * w)?.sum_keepdim(1)?.div(&dof)?.sqrt()?;
+    let single = count.le(1.0)?;
+    let scale = single.where_cond(&std.ones_like()?, &(std + 1e-8)?)?;
+    Ok(centred.broadcast_div(&scale)?)
+}
+
+/// Mean over each particle's rows `[n, M] -> [n, 1]`, weighted if given.
+fn mean_rows_keepdim(x: &Tensor, weights: Option<&Tensor>) -> Result<Tensor> {
+    Ok(match weights {
+        None => x.mean_keepdim(1)?,
+        Some(w) => (x * w)?.sum_keepdim(1)?.div(&w.sum_keepdim(1)?)?,
+    })
+}
+
+/// Mean over each particle's rows `[n, M] -> [n]`, weighted if given.
+fn mean_rows(x: &Tensor, weights: Option<&Tensor>) -> Result<Tensor> {
+    Ok(mean_rows_keepdim(x, weights)?.squeeze(1)?)
 }
 
 fn values_of<'a>(out: &'a PolicyOutputs, who: &'static str) -> Result<&'a Tensor> {
@@ -158,20 +193,21 @@ fn vanilla(
     normalize: bool,
     value_half: bool,
 ) -> Result<(Tensor, Option<Tensor>, Tensor)> {
+    let w = batch.weights.as_ref();
     let adv = if normalize {
-        normalize_rows(&batch.advantages)?
+        normalize_rows_weighted(&batch.advantages, w)?
     } else {
         batch.advantages.clone()
     };
-    let policy = (adv.detach() * &out.log_probs)?.mean(D::Minus1)?.neg()?;
+    let policy = mean_rows(&(adv.detach() * &out.log_probs)?, w)?.neg()?;
     let value = match &out.values {
         Some(v) => {
-            let l = (v - &batch.returns)?.sqr()?.mean(D::Minus1)?;
+            let l = mean_rows(&(v - &batch.returns)?.sqr()?, w)?;
             Some(if value_half { (l * 0.5)? } else { l })
         }
         None => None,
     };
-    Ok((policy, value, out.entropy.mean(D::Minus1)?))
+    Ok((policy, value, mean_rows(&out.entropy, w)?))
 }
 
 impl PolicyGradient for ValidReinforceParams {
@@ -260,8 +296,9 @@ impl PolicyGradient for ValidPpoParams {
     fn loss(&self, batch: &Batch, out: &PolicyOutputs) -> Result<Losses> {
         let p = &self.0;
         let v = values_of(out, "PPO")?;
+        let w = batch.weights.as_ref();
         let adv = if p.normalize_advantage {
-            normalize_rows(&batch.advantages)?
+            normalize_rows_weighted(&batch.advantages, w)?
         } else {
             batch.advantages.clone()
         }
@@ -271,16 +308,16 @@ impl PolicyGradient for ValidPpoParams {
         let c = p.clip_coef;
         let pg1 = (adv.neg()? * &ratio)?;
         let pg2 = (adv.neg()? * ratio.clamp(1.0 - c, 1.0 + c)?)?;
-        let policy = pg1.maximum(&pg2)?.mean(D::Minus1)?;
+        let policy = mean_rows(&pg1.maximum(&pg2)?, w)?;
         let unclipped = (v - &batch.returns)?.sqr()?;
         let value = if p.clip_vloss {
             let dv = (v - &batch.old_values)?.clamp(-c, c)?;
             let clipped = ((&batch.old_values + dv)? - &batch.returns)?.sqr()?;
-            (unclipped.maximum(&clipped)?.mean(D::Minus1)? * 0.5)?
+            (mean_rows(&unclipped.maximum(&clipped)?, w)? * 0.5)?
         } else {
-            (unclipped.mean(D::Minus1)? * 0.5)?
+            (mean_rows(&unclipped, w)? * 0.5)?
         };
-        let entropy = out.entropy.mean(D::Minus1)?;
+        let entropy = mean_rows(&out.entropy, w)?;
         let total = total(
             &policy,
             &entropy,
@@ -289,15 +326,14 @@ impl PolicyGradient for ValidPpoParams {
             (p.ent_coef, p.vf_coef),
         )?;
         let r = ratio.detach();
-        let approx_kl = ((&r - 1.0)? - logratio.detach())?
+        let approx_kl = mean_rows(&((&r - 1.0)? - logratio.detach())?, w)?
             .mean_all()?
             .to_scalar::<f32>()?;
-        let clipfrac = (&r - 1.0)?
+        let clipped = (&r - 1.0)?
             .abs()?
             .gt(c)?
-            .to_dtype(candle_core::DType::F32)?
-            .mean_all()?
-            .to_scalar::<f32>()?;
+            .to_dtype(candle_core::DType::F32)?;
+        let clipfrac = mean_rows(&clipped, w)?.mean_all()?.to_scalar::<f32>()?;
         Ok(Losses {
             policy,
             value: Some(value),

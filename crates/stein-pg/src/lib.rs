@@ -32,6 +32,7 @@ pub mod rollout;
 
 pub use agent::{
     mean_bound_penalty, ActBuffers, ActionKind, Agent, AgentSpec, MeanBound, PolicyOutputs,
+    WeightInit,
 };
 pub use algorithm::{
     apply_gradients, evaluate, load_agent_into, particle_policy_gradients, rollout_tensors,
@@ -39,7 +40,9 @@ pub use algorithm::{
     ParticleGradients, RolloutTensors, TrainReport, UpdateStats,
 };
 pub use error::{PgError, Result};
-pub use estimator::{normalize_rows, Batch, Losses, PolicyGradient, Targets};
+pub use estimator::{
+    normalize_rows, normalize_rows_weighted, Batch, Losses, PolicyGradient, Targets,
+};
 pub use metrics::{Metric, MetricsCsv};
 pub use params::{
     A2cParams, PpoParams, ReinforceParams, RunParams, ValidA2cParams, ValidPpoParams,

@@ -22,6 +22,7 @@ use crate::error::{PgError, Result};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EpisodeEnd {
     pub particle: usize,
+    /// The env copy's index in the vector env (`0..n * E`).
     pub copy: usize,
     /// Total env steps (all copies) when it ended.
     pub global_step: usize,
@@ -52,12 +53,41 @@ pub struct Rollout {
     pub truncated: Vec<bool>,
     /// Episodes that ended during the rollout.
     pub episodes: Vec<EpisodeEnd>,
+    /// Per-sample weights `[T, n * E]` of the estimators' means (`None`: every
+    /// sample counts once); see [`Rollout::keep_first_episodes`].
+    pub weights: Option<Vec<f32>>,
 }
 
 impl Rollout {
     /// Number of copies `n * E`.
     pub fn num_copies(&self) -> usize {
         self.n * self.envs_per_particle
+    }
+
+    /// Keeps only each copy's first episode: the samples after it ended get
+    /// weight 0 and `episodes` keeps only the first episode of each copy. From
+    /// freshly reset copies this leaves whole episodes only, each run to its
+    /// end or to the horizon, as rllab's batch sampler collects them
+    /// (`whole_paths`), instead of the restarted episodes that the rollout's
+    /// end cuts.
+    pub fn keep_first_episodes(&mut self) {
+        let nc = self.num_copies();
+        let mut weights = vec![0.0f32; self.steps * nc];
+        for c in 0..nc {
+            for t in 0..self.steps {
+                weights[t * nc + c] = 1.0;
+                let i = t * nc + c;
+                if self.terminated[i] || self.truncated[i] {
+                    break;
+                }
+            }
+        }
+        let mut seen = vec![false; nc];
+        self.episodes.retain(|ep| {
+            seen.get_mut(ep.copy)
+                .is_some_and(|s| !std::mem::replace(s, true))
+        });
+        self.weights = Some(weights);
     }
 
     /// Rows per particle `T * E`.
@@ -230,6 +260,7 @@ impl Collector {
             terminated: Vec::with_capacity(steps * nc),
             truncated: Vec::with_capacity(steps * nc),
             episodes: Vec::new(),
+            weights: None,
         };
         let mut times = RolloutTimes::default();
         self.clipped.resize(nc * ad, 0.0);

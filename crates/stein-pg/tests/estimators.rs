@@ -61,6 +61,7 @@ fn batch(
         returns: Tensor::new(&RET, dev)?,
         old_log_probs: (out.log_probs.detach() + shift)?,
         old_values: (values.detach() + old_v_shift as f64)?,
+        weights: None,
     })
 }
 
@@ -220,6 +221,74 @@ fn reinforce_a2c_and_ppo_gradients_equal_finite_differences() -> R {
 }
 
 #[test]
+fn zero_weights_drop_rows_from_every_loss() -> R {
+    // Particle 0 keeps rows 0 and 2, particle 1 rows 0 and 1: the weighted
+    // losses on all three rows equal the plain losses on the kept rows.
+    let dev = Device::Cpu;
+    let agent = agent(&dev)?;
+    let keep = [[0usize, 2], [0, 1]];
+    let old_shift = [[0.4, -0.05, -0.3], [0.1, 0.35, -0.02]];
+    let mut full = batch(&agent, &dev, old_shift, 0.5)?;
+    full.weights = Some(Tensor::new(&[[1f32, 0.0, 1.0], [1.0, 1.0, 0.0]], &dev)?);
+    let (obs, act) = inputs(&dev)?;
+    let full_out = agent.evaluate(&obs, &act)?;
+    // The kept rows as a batch of two rows per particle.
+    let pick = |t: &Tensor| -> Result<Tensor, Box<dyn std::error::Error>> {
+        let rows: Vec<Tensor> = (0..2)
+            .map(|i| {
+                let idx = Tensor::new(&[keep[i][0] as u32, keep[i][1] as u32], &dev)?;
+                t.get(i)?.index_select(&idx, 0)?.unsqueeze(0)
+            })
+            .collect::<candle_core::Result<_>>()?;
+        Ok(Tensor::cat(&rows, 0)?)
+    };
+    let kept = Batch {
+        advantages: pick(&full.advantages)?,
+        returns: pick(&full.returns)?,
+        old_log_probs: pick(&full.old_log_probs)?,
+        old_values: pick(&full.old_values)?,
+        weights: None,
+    };
+    let kept_out = agent.evaluate(&pick(&obs)?, &pick(&act)?)?;
+    let ests: Vec<Box<dyn PolicyGradient>> = vec![
+        Box::new(ReinforceParams::default().check()?),
+        Box::new(
+            A2cParams {
+                ent_coef: 0.01,
+                normalize_advantage: true,
+                ..A2cParams::default()
+            }
+            .check()?,
+        ),
+        Box::new(PpoParams::default().check()?),
+    ];
+    for est in &ests {
+        let a = est.loss(&full, &full_out)?;
+        let b = est.loss(&kept, &kept_out)?;
+        let v = |t: &Tensor| t.to_vec1::<f32>();
+        for (x, y) in [
+            (v(&a.policy)?, v(&b.policy)?),
+            (v(&a.entropy)?, v(&b.entropy)?),
+            (
+                v(a.value.as_ref().ok_or("value")?)?,
+                v(b.value.as_ref().ok_or("value")?)?,
+            ),
+        ] {
+            for (x, y) in x.iter().zip(&y) {
+                assert!((x - y).abs() < 1e-6, "{}: {x} vs {y}", est.name());
+            }
+        }
+        assert_eq!(a.clipfrac, b.clipfrac);
+    }
+    // The weighted standardisation is the plain one of the kept entries.
+    let w = full.weights.as_ref().ok_or("weights")?;
+    let got = normalize_rows_weighted(&full.advantages, Some(w))?;
+    let want = normalize_rows(&kept.advantages)?;
+    assert!((pick(&got)? - want)?.abs()?.max_all()?.to_scalar::<f32>()? < 1e-6);
+    Ok(())
+}
+
+#[test]
 fn ppo_on_policy_equals_a2c_policy_gradient() -> R {
     // At ratio 1 with no normalisation and no entropy, PPO's surrogate gradient is
     // the vanilla policy gradient.
@@ -319,6 +388,7 @@ fn gaussian_policy_gradient_of_mean_and_log_std_by_hand() -> R {
         returns: Tensor::new(&[RET[0]], &dev)?,
         old_log_probs: out.log_probs.detach(),
         old_values: out.values.as_ref().ok_or("values")?.detach(),
+        weights: None,
     };
     let g = est.loss(&batch, &out)?.total.backward()?;
     let ga = g
@@ -413,6 +483,7 @@ fn mean_bound_adds_its_penalty_and_gradient_to_every_estimator() -> R {
                 returns: Tensor::new(&[[0.5f32, 0.1, -0.2]], &dev)?,
                 old_log_probs: out.log_probs.detach(),
                 old_values: out.values.as_ref().ok_or("values")?.detach(),
+                weights: None,
             };
             let total = est(&batch, &out)?.total;
             let g = total.backward()?;

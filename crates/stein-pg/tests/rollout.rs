@@ -87,6 +87,57 @@ fn rollout_bootstraps_truncations_from_final_obs() -> R {
 }
 
 #[test]
+fn keep_first_episodes_weighs_out_the_restarted_episodes() -> R {
+    // CartPole under a 7-step limit: every copy's first episode ends by step 7
+    // of 20, so every copy restarts and some restarted episodes are cut.
+    let dev = Device::Cpu;
+    let (n, e, steps) = (2, 3, 20);
+    let venv = VecEnv::from_fn(n * e, |_| short_cartpole())?;
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let agent = Agent::new(
+        &AgentSpec::default(),
+        4,
+        venv.action_space(),
+        n,
+        &mut rng,
+        &dev,
+    )?;
+    let mut col = Collector::from_vec_env(venv, n, e, 2, &dev)?;
+    let mut r = col.collect(&agent, steps, &mut rng)?;
+    let all = r.episodes.clone();
+    r.keep_first_episodes();
+    let w = r.weights.clone().ok_or("weights")?;
+    let nc = n * e;
+    assert_eq!(w.len(), steps * nc);
+    assert_eq!(r.episodes.len(), nc, "one episode per copy");
+    for c in 0..nc {
+        let end = (0..steps)
+            .find(|&t| r.terminated[t * nc + c] || r.truncated[t * nc + c])
+            .ok_or("every first episode ends by step 7")?;
+        for t in 0..steps {
+            assert_eq!(w[t * nc + c], f32::from(t <= end), "copy {c} step {t}");
+        }
+        // The kept episode is the copy's first, with the first end's length.
+        let kept: Vec<_> = r.episodes.iter().filter(|ep| ep.copy == c).collect();
+        assert_eq!(kept.len(), 1);
+        assert_eq!(kept[0].len, end + 1);
+        let first = all.iter().find(|ep| ep.copy == c).ok_or("first")?;
+        assert_eq!(kept[0], first);
+    }
+    assert!(all.len() > nc, "some copies finished a restarted episode");
+    // The weights reach the loss tensors, particle-major as the rows.
+    let t = rollout_tensors(&agent, &A2cParams::default().check()?, &r)?;
+    let got = t
+        .batch
+        .weights
+        .ok_or("batch weights")?
+        .flatten_all()?
+        .to_vec1::<f32>()?;
+    assert_eq!(got, r.particle_major(&w, 1)?);
+    Ok(())
+}
+
+#[test]
 fn ensemble_policy_gradients_equal_single_agents_on_their_own_data() -> R {
     // Particle i's row of the ensemble's [n, P] policy gradient equals the gradient
     // of a one-particle agent with its parameters on its own copies' data.
@@ -147,6 +198,7 @@ fn ensemble_policy_gradients_equal_single_agents_on_their_own_data() -> R {
             terminated: pickb(&r.terminated),
             truncated: pickb(&r.truncated),
             episodes: vec![],
+            weights: None,
         };
         let gi = particle_policy_gradients(&single, &est, &ri)?;
         let gai = gi.policy_ascent.to_vec2::<f32>()?;

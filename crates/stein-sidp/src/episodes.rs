@@ -162,6 +162,7 @@ mod tests {
             terminated,
             truncated: vec![false; len],
             episodes: Vec::new(),
+            weights: None,
         }
     }
 

@@ -73,6 +73,7 @@ fn paper_agent() -> AgentSpec {
         actor_output_gain: 0.01,
         actor_output_activation: Activation::Identity,
         mean_bound: None,
+        weight_init: stein_pg::WeightInit::Orthogonal,
     }
 }
 

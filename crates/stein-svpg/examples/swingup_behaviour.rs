@@ -14,16 +14,26 @@
 //! Run: `cargo run --release -p stein-svpg --example swingup_behaviour -- \
 //!   [iterations 1000] [agents 2] [adam step 1e-3] [seed 100] [initial log-std 0] \
 //!   [method independent|svpg|joint] [objective return|per-sample] [actor output gain 0.01] \
-//!   [initial states CSV]`
+//!   [initial states CSV, or none] [estimator a2c|reinforce|reinforce-returns] \
+//!   [weight init orthogonal|glorot] [episodes per agent per iteration 20] \
+//!   [sampling fresh|complete]`
 //!
 //! With a CSV of initial states (one `x,xd,th,thd` per line), every training
 //! and test episode starts from a state drawn from it (stein-envs'
 //! `InitialStates`); `crates/stein-envs/scripts/rllab_cartpole_box2d.py --table`
 //! writes the states rllab's Box2D cart-pole is in after its first step.
 //!
-//! `per-sample` is the scale of `grad J` in the SVPG authors' released code
-//! (the mean over samples, not the trajectory return), with their bandwidth
-//! scale 0.5; see `Objective` and docs/stein-svpg.md.
+//! `per-sample` is `SvpgParams::code()`: the scale of `grad J` in the SVPG
+//! authors' released code (the mean over samples, not the trajectory return),
+//! with their bandwidth scale 0.5; see `Objective` and docs/stein-svpg.md.
+//!
+//! The estimator is A2C by default; `reinforce` is stein-pg's REINFORCE with
+//! its critic baseline, `reinforce-returns` the SVPG authors' released
+//! REINFORCE: no critic, the advantages are the discounted returns
+//! standardised over the batch. `glorot` draws every weight matrix as rllab's
+//! MLP does (`WeightInit::GlorotUniform`; pass output gain 1 for rllab's).
+//! `complete` is `Sampling::CompletePaths`: only each env copy's first
+//! episode enters the estimate, whole, as rllab's batch sampler collects paths.
 
 use candle_core::{Device, Tensor};
 use rand::SeedableRng;
@@ -32,9 +42,8 @@ use stein_envs::env::Action;
 use stein_envs::wrappers::InitialStates;
 use stein_envs::{Env, VecEnv};
 use stein_kernels::Rbf;
-use stein_kernels::{Bandwidth, MedianHeuristic};
-use stein_pg::A2cParams;
-use stein_svpg::{KernelRepulsion, Method, Objective, Svpg, SvpgParams};
+use stein_pg::{A2cParams, PolicyGradient, ReinforceParams, WeightInit};
+use stein_svpg::{KernelRepulsion, Method, Repulsion, Sampling, Svpg, SvpgParams};
 
 const ENV: &str = "RllabCartpoleSwingup-v0";
 const HORIZON: usize = 500;
@@ -63,21 +72,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             return Err(format!("argument 6 ({other:?}): independent, svpg or joint").into())
         }
     };
-    let (objective, bandwidth) = match args.get(7).map(String::as_str) {
-        None | Some("return") => (Objective::Return, Bandwidth::default()),
-        Some("per-sample") => (
-            Objective::PerSample,
-            Bandwidth::Median(MedianHeuristic {
-                scale: 0.5,
-                ..MedianHeuristic::default()
-            }),
-        ),
+    let base = match args.get(7).map(String::as_str) {
+        None | Some("return") => SvpgParams::default(),
+        Some("per-sample") => SvpgParams::code(),
         Some(other) => return Err(format!("argument 7 ({other:?}): return or per-sample").into()),
     };
 
     let actor_output_gain: f64 = arg(&args, 8, 0.01)?;
-    let initial_states: Option<Arc<[Vec<f64>]>> = match args.get(9) {
-        None => None,
+    let initial_states: Option<Arc<[Vec<f64>]>> = match args.get(9).map(String::as_str) {
+        None | Some("none") => None,
         Some(path) => Some(read_states(path)?.into()),
     };
     // An env copy, starting from the listed states where there are some.
@@ -92,13 +95,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut params = SvpgParams {
         method,
         num_particles: agents,
-        objective,
-        bandwidth,
-        ..SvpgParams::default()
+        ..base
     };
     params.policy_adam.lr = lr;
     params.agent.log_std_init = log_std_init;
     params.agent.actor_output_gain = actor_output_gain;
+    params.agent.weight_init = match args.get(11).map(String::as_str) {
+        None | Some("orthogonal") => WeightInit::Orthogonal,
+        Some("glorot") => WeightInit::GlorotUniform,
+        Some(other) => return Err(format!("argument 11 ({other:?}): orthogonal or glorot").into()),
+    };
+    params.num_envs = arg(&args, 12, params.num_envs)?;
+    params.sampling = match args.get(13).map(String::as_str) {
+        None | Some("fresh") => Sampling::FreshEpisodes,
+        Some("complete") => Sampling::CompletePaths,
+        Some(other) => return Err(format!("argument 13 ({other:?}): fresh or complete").into()),
+    };
     let a2c = A2cParams {
         gamma: 0.99,
         gae_lambda: 1.0,
@@ -113,15 +125,63 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .collect::<Result<_, _>>()?,
     )?;
     let repulsion = KernelRepulsion::new(Rbf::new(params.get().bandwidth)?);
-    let mut run = Svpg::on_vec_env(venv, &params, a2c.check()?, repulsion, seed)?;
+    match args.get(10).map(String::as_str) {
+        None | Some("a2c") => {
+            let run = Svpg::on_vec_env(venv, &params, a2c.check()?, repulsion, seed)?;
+            train_and_test(run, iterations, method, agents, seed, &make_env)
+        }
+        Some(name @ ("reinforce" | "reinforce-returns")) => {
+            let reinforce = ReinforceParams {
+                baseline: name == "reinforce",
+                ..ReinforceParams::default()
+            };
+            let run = Svpg::on_vec_env(venv, &params, reinforce.check()?, repulsion, seed)?;
+            train_and_test(run, iterations, method, agents, seed, &make_env)
+        }
+        Some(other) => {
+            Err(format!("argument 10 ({other:?}): a2c, reinforce or reinforce-returns").into())
+        }
+    }
+}
+
+/// Trains for `iterations`, then runs each policy's deterministic actions
+/// from four fixed resets and prints what the pole did.
+fn train_and_test<E: PolicyGradient, K: Repulsion>(
+    mut run: Svpg<E, K>,
+    iterations: usize,
+    method: Method,
+    agents: usize,
+    seed: u64,
+    make_env: &dyn Fn(u64) -> Result<Box<dyn Env>, Box<dyn std::error::Error>>,
+) -> Result<(), Box<dyn std::error::Error>> {
+    // Training episodes that left the track, and the samples drawn after a
+    // copy's first episode ended that way: the restarted episodes that the
+    // iteration's end cuts, where rllab's whole-path sampler would have run
+    // them to their end.
+    let (mut episodes, mut terminated, mut restarted_samples) = (0usize, 0usize, 0usize);
+    let samples_per_iteration = run.params().agents() * run.params().envs_per_agent() * HORIZON;
     for i in 1..=iterations {
         let s = run.step()?;
+        let mut first_ended = std::collections::HashSet::new();
+        for e in run.last_episodes() {
+            episodes += 1;
+            terminated += usize::from(e.terminated);
+            if first_ended.insert((e.particle, e.copy)) && e.terminated {
+                restarted_samples += HORIZON - e.len;
+            }
+        }
         if i % 100 == 0 || i == iterations {
             let log_std: Vec<f32> = run.agent().actor.extra()?.flatten_all()?.to_vec1()?;
+            let iters = if i % 100 == 0 { 100 } else { i % 100 };
             println!(
-                "iteration {i}: best training return {:.1}, mean {:.1}, log-std per agent {log_std:.2?}",
-                s.best_return, s.mean_return
+                "iteration {i}: best training return {:.1}, mean {:.1}, log-std per agent {log_std:.2?}; \
+                 last {iters} iterations: {terminated} of {episodes} training episodes left the track, \
+                 {:.2}% of samples after a copy's first episode did",
+                s.best_return,
+                s.mean_return,
+                100.0 * restarted_samples as f64 / (iters * samples_per_iteration) as f64
             );
+            (episodes, terminated, restarted_samples) = (0, 0, 0);
         }
     }
 

@@ -35,7 +35,7 @@ use stein_envs::VecEnv;
 use stein_kernels::Rbf;
 use stein_nn::{clip_grad_norm_rows, row_norms, Adam};
 use stein_pg::{
-    rollout_tensors, Agent, AgentOptim, Collector, Losses, PolicyGradient, RolloutTimes,
+    rollout_tensors, Agent, AgentOptim, Collector, EpisodeEnd, Losses, PolicyGradient, RolloutTimes,
 };
 
 use crate::error::{Result, SvpgError};
@@ -137,6 +137,9 @@ pub struct Svpg<E: PolicyGradient, R: Repulsion = KernelRepulsion<Rbf>> {
     /// Each agent's latest return (NaN before its first episode).
     pub(crate) returns: Vec<f64>,
     pub(crate) last_times: StepTimes,
+    /// The episodes that ended in the last iteration (not part of the run's
+    /// state: a resumed run starts with none).
+    pub(crate) last_episodes: Vec<EpisodeEnd>,
 }
 
 /// Seconds one iteration spent in each of its parts (wall time; not part of
@@ -215,6 +218,7 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
             history: Vec::new(),
             returns: vec![f64::NAN; n],
             last_times: StepTimes::default(),
+            last_episodes: Vec::new(),
         })
     }
 
@@ -233,6 +237,13 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
     /// Where the last iteration's time went.
     pub fn last_times(&self) -> StepTimes {
         self.last_times
+    }
+
+    /// The episodes that ended in the last iteration, in the order they
+    /// ended (each with its particle, env copy, length and whether it
+    /// terminated).
+    pub fn last_episodes(&self) -> &[EpisodeEnd] {
+        &self.last_episodes
     }
 
     /// Iterations done.
@@ -274,13 +285,16 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
 
         // 2. Roll out all particles together, from fresh episodes unless the
         //    copies continue theirs.
-        if p.sampling == Sampling::FreshEpisodes {
+        if p.sampling != Sampling::Continuing {
             let reset_seed: u64 = self.rng.random();
             self.collector.vec_env_mut().reset(Some(reset_seed))?;
         }
-        let rollout = self
+        let mut rollout = self
             .collector
             .collect(&self.agent, p.num_steps, &mut self.rng)?;
+        if p.sampling == Sampling::CompletePaths {
+            rollout.keep_first_episodes();
+        }
         let mut times = StepTimes {
             rollout: self.collector.last_times(),
             ..StepTimes::default()
@@ -414,6 +428,7 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
         };
         times.total_s = t0.elapsed().as_secs_f64();
         self.last_times = times;
+        self.last_episodes = rollout.episodes;
         self.history.push(stats.clone());
         Ok(stats)
     }

@@ -1,6 +1,7 @@
 //! Checkpoints of a run and resuming from them.
 //!
-//! With [`Sampling::FreshEpisodes`] the whole state of a run between iterations
+//! With fresh episodes each iteration ([`Sampling::FreshEpisodes`] or
+//! [`Sampling::CompletePaths`]) the whole state of a run between iterations
 //! is the particles and the critics, their Adam moments, the run's RNG, every
 //! iteration's stats and what the repulsion learns; a checkpoint holds all of it
 //! in one safetensors file (written atomically), so a resumed run takes exactly
@@ -42,9 +43,9 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
     /// Writes the run's state to `path` (atomically). Errors for
     /// [`Sampling::Continuing`], whose episodes in progress cannot be saved.
     pub fn save_checkpoint(&self, path: impl AsRef<Path>) -> Result<()> {
-        if self.params.get().sampling != Sampling::FreshEpisodes {
+        if self.params.get().sampling == Sampling::Continuing {
             return Err(invalid(
-                "only runs with Sampling::FreshEpisodes can be checkpointed \
+                "only runs with fresh episodes each iteration can be checkpointed \
                  (continuing env copies hold episodes in progress)"
                     .into(),
             ));

@@ -9,7 +9,7 @@
 //! is silent (learning rates, the critic's architecture) the values are ours and
 //! say so.
 
-use stein_kernels::Bandwidth;
+use stein_kernels::{Bandwidth, MedianHeuristic};
 use stein_nn::{Activation, AdamParams};
 use stein_ops::Schedule;
 use stein_pg::AgentSpec;
@@ -67,6 +67,16 @@ pub enum Sampling {
     /// of it and a resumed run is bit-identical to an uninterrupted one.
     #[default]
     FreshEpisodes,
+    /// As `FreshEpisodes`, but only each copy's first episode enters the
+    /// estimate (`Rollout::keep_first_episodes`): every path is whole, run to
+    /// its end or to the horizon, as rllab's batch sampler collects them
+    /// (`whole_paths`, its default). `FreshEpisodes` restarts a copy whose
+    /// episode ended and the iteration's end cuts the restarted one, so its
+    /// last returns miss what follows (without a critic, a penalty for leaving
+    /// the track that comes after the cut). rllab tops the batch up with more
+    /// whole paths; here a batch with early ends is smaller instead. Checkpoints
+    /// as `FreshEpisodes`.
+    CompletePaths,
     /// Env copies run on across iterations (A2C-style n-step rollouts of
     /// `num_steps` steps). Episodes in progress live inside the envs, which do
     /// not snapshot, so such a run cannot be checkpointed.
@@ -147,12 +157,33 @@ impl Default for SvpgParams {
                 actor_output_gain: 0.01,
                 actor_output_activation: Activation::Identity,
                 mean_bound: None,
+                weight_init: stein_pg::WeightInit::Orthogonal,
             },
         }
     }
 }
 
 impl SvpgParams {
+    /// The paper's settings at the scale the SVPG authors' released code runs
+    /// them (`largelymfs/svpg_REINFORCE` on GitHub, `vpg_multi_stein.py`):
+    /// `grad J` is the estimator's surrogate gradient as it is, a mean over
+    /// samples ([`Objective::PerSample`]; rllab's surrogate is
+    /// `-mean(log pi * A)`), so `alpha = 10` divides the per-sample gradient,
+    /// and the bandwidth is `med / (2 log(n + 1))` (median scale 0.5). Under
+    /// [`Objective::Return`] the driving term is `num_steps` (500) times
+    /// larger and the repulsion barely acts; docs/stein-svpg.md has the
+    /// measurements.
+    pub fn code() -> Self {
+        Self {
+            objective: Objective::PerSample,
+            bandwidth: Bandwidth::Median(MedianHeuristic {
+                scale: 0.5,
+                ..MedianHeuristic::default()
+            }),
+            ..Self::default()
+        }
+    }
+
     /// Small settings for cartpole balancing (ours, for tests and examples):
     /// 4 particles x 8 copies x 5 continuing steps, 64-64 tanh, Adam 7e-4
     /// (SB3's A2C rate), gradient clip 0.5 as SB3's A2C.

@@ -36,11 +36,22 @@ fn temp_dir(tag: &str) -> std::path::PathBuf {
 
 #[test]
 fn resumed_run_matches_uninterrupted_bit_for_bit() {
-    let p = params().check().unwrap();
+    for sampling in [Sampling::FreshEpisodes, Sampling::CompletePaths] {
+        resumes_bit_for_bit(sampling);
+    }
+}
+
+fn resumes_bit_for_bit(sampling: Sampling) {
+    let p = SvpgParams {
+        sampling,
+        ..params()
+    }
+    .check()
+    .unwrap();
     let mut whole = Svpg::new("CartPole-v1", &p, a2c(), 7).unwrap();
     whole.run(6, None).unwrap();
 
-    let dir = temp_dir("resume");
+    let dir = temp_dir(&format!("resume-{sampling:?}"));
     let ck = dir.join("run.safetensors");
     let mut first = Svpg::new("CartPole-v1", &p, a2c(), 7).unwrap();
     first.run_resumable(3, &ck, 2).unwrap();
@@ -85,7 +96,7 @@ fn checkpoint_refuses_other_settings_and_continuing_runs() {
     let continuing = SvpgParams::small().check().unwrap();
     let c = Svpg::new("CartPole-v1", &continuing, a2c(), 0).unwrap();
     let err = c.save_checkpoint(dir.join("c.safetensors")).unwrap_err();
-    assert!(err.to_string().contains("FreshEpisodes"), "{err}");
+    assert!(err.to_string().contains("fresh episodes"), "{err}");
     assert!(Svpg::new("CartPole-v1", &p, a2c(), 0)
         .unwrap()
         .load_checkpoint(dir.join("missing.safetensors"))

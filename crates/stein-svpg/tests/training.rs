@@ -3,10 +3,10 @@
 
 use std::time::Instant;
 
-use stein_kernels::{Bandwidth, Rbf};
+use stein_kernels::{Bandwidth, MedianHeuristic, Rbf};
 use stein_ops::Schedule;
 use stein_pg::{A2cParams, ReinforceParams};
-use stein_svpg::{KernelRepulsion, Method, Svpg, SvpgParams};
+use stein_svpg::{KernelRepulsion, Method, Objective, Svpg, SvpgParams};
 
 fn bits(v: &[f64]) -> Vec<u64> {
     v.iter().map(|x| x.to_bits()).collect()
@@ -91,6 +91,44 @@ fn vanishing_kernel_reduces_to_independent() {
         svpg.agent().actor.to_flat().unwrap(),
         ind.agent().actor.to_flat().unwrap()
     );
+}
+
+#[test]
+fn the_authors_code_scale_is_return_at_a_num_steps_times_higher_alpha() {
+    // `SvpgParams::code()` divides the per-sample gradient by alpha; under
+    // Objective::Return grad J is T times that, so code() at alpha is Return
+    // at alpha * T with the same bandwidth: the same steps, bit for bit
+    // (T = 4 keeps the scaling exact).
+    let code = SvpgParams::code();
+    assert_eq!(code.objective, Objective::PerSample);
+    assert_eq!(
+        code.bandwidth,
+        Bandwidth::Median(MedianHeuristic {
+            scale: 0.5,
+            ..MedianHeuristic::default()
+        })
+    );
+    let base = SvpgParams {
+        num_steps: 4,
+        bandwidth: code.bandwidth,
+        ..small(Method::Svpg)
+    };
+    let run = |objective, alpha| {
+        let params = SvpgParams {
+            objective,
+            alpha: Schedule::Constant(alpha),
+            ..base.clone()
+        }
+        .check()
+        .unwrap();
+        let mut s = Svpg::new("CartPole-v1", &params, a2c(), 3).unwrap();
+        s.run(5, None).unwrap();
+        s.agent().actor.to_flat().unwrap()
+    };
+    let per_sample = run(Objective::PerSample, 2.5);
+    assert_eq!(per_sample, run(Objective::Return, 10.0));
+    // ...and the scale matters: Return at the same alpha moves elsewhere.
+    assert_ne!(per_sample, run(Objective::Return, 2.5));
 }
 
 #[test]
