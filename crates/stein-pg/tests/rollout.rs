@@ -13,12 +13,18 @@ fn short_cartpole() -> stein_envs::Result<Box<dyn Env>> {
     Ok(Box::new(TimeLimit::new(CartPole::new(), 7)?))
 }
 
-#[test]
-fn rollout_bootstraps_truncations_from_final_obs() -> R {
-    let dev = Device::Cpu;
-    let (n, e, steps, seed) = (2, 2, 20, 5);
+/// A default agent's rollout of `steps` steps on `n * e` copies of the 7-step
+/// CartPole (env seeds from `seed`, weights and draws from `rng_seed`).
+fn short_cartpole_rollout(
+    n: usize,
+    e: usize,
+    steps: usize,
+    seed: u64,
+    rng_seed: u64,
+) -> Result<(Agent, Rollout), Box<dyn std::error::Error>> {
     let venv = VecEnv::from_fn(n * e, |_| short_cartpole())?;
-    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let mut rng = ChaCha8Rng::seed_from_u64(rng_seed);
+    let dev = Device::Cpu;
     let agent = Agent::new(
         &AgentSpec::default(),
         4,
@@ -29,6 +35,14 @@ fn rollout_bootstraps_truncations_from_final_obs() -> R {
     )?;
     let mut col = Collector::from_vec_env(venv, n, e, seed, &dev)?;
     let r = col.collect(&agent, steps, &mut rng)?;
+    Ok((agent, r))
+}
+
+#[test]
+fn rollout_bootstraps_truncations_from_final_obs() -> R {
+    let dev = Device::Cpu;
+    let (n, e, steps, seed) = (2, 2, 20, 5);
+    let (agent, r) = short_cartpole_rollout(n, e, steps, seed, 0)?;
     let nc = n * e;
     assert_eq!(r.obs.len(), steps * nc * 4);
     assert!(
@@ -90,20 +104,8 @@ fn rollout_bootstraps_truncations_from_final_obs() -> R {
 fn keep_first_episodes_weighs_out_the_restarted_episodes() -> R {
     // CartPole under a 7-step limit: every copy's first episode ends by step 7
     // of 20, so every copy restarts and some restarted episodes are cut.
-    let dev = Device::Cpu;
     let (n, e, steps) = (2, 3, 20);
-    let venv = VecEnv::from_fn(n * e, |_| short_cartpole())?;
-    let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let agent = Agent::new(
-        &AgentSpec::default(),
-        4,
-        venv.action_space(),
-        n,
-        &mut rng,
-        &dev,
-    )?;
-    let mut col = Collector::from_vec_env(venv, n, e, 2, &dev)?;
-    let mut r = col.collect(&agent, steps, &mut rng)?;
+    let (agent, mut r) = short_cartpole_rollout(n, e, steps, 2, 1)?;
     let all = r.episodes.clone();
     r.keep_first_episodes();
     let w = r.weights.clone().ok_or("weights")?;
