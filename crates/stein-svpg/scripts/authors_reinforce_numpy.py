@@ -14,8 +14,9 @@ step per iteration (beta 0.9, 0.999, eps 1e-8). The environment is the pybox2d
 rebuild of rllab's `CartpoleSwingupEnv` in stein-envs'
 `scripts/rllab_cartpole_box2d.py`, rllab's reset included.
 
-`python3 authors_reinforce_numpy.py [iterations 1000] [adam step 5e-3] [seed 100]`
-(`--check` tests the backward against finite differences instead)
+`python3 authors_reinforce_numpy.py [iterations 1000] [adam step 5e-3] [seed 100] [CSV]`
+(`--check` tests the backward against finite differences instead; with CSV,
+every iteration's `AverageReturn` is also written there, one per line)
 prints, every 50 iterations, the mean undiscounted return of the iteration's
 paths (rllab's `AverageReturn` for one agent), how many paths there were and how
 many left the track. Needs `pip install box2d numpy`.
@@ -149,6 +150,7 @@ def main():
     iterations = int(sys.argv[1]) if len(sys.argv) > 1 else 1000
     lr = float(sys.argv[2]) if len(sys.argv) > 2 else 5e-3
     seed = int(sys.argv[3]) if len(sys.argv) > 3 else 100
+    log = open(sys.argv[4], "w") if len(sys.argv) > 4 else None
     rng = np.random.default_rng(seed)
     policy = Policy(rng)
     worlds = [build() for _ in range(WORLDS)]
@@ -166,8 +168,11 @@ def main():
             v[k] = 0.999 * v[k] + 0.001 * g * g
             mh, vh = m[k] / (1 - 0.9 ** it), v[k] / (1 - 0.999 ** it)
             policy.params[k] += lr * mh / (np.sqrt(vh) + 1e-8)
+        returns = [sum(p["rew"]) for p in paths]
+        if log:
+            log.write("%.4f\n" % np.mean(returns))
+            log.flush()
         if it % 50 == 0 or it == iterations:
-            returns = [sum(p["rew"]) for p in paths]
             print("iteration %d: AverageReturn %.1f, MaxReturn %.1f, %d paths, %d left the track, log-std %.2f"
                   % (it, np.mean(returns), np.max(returns), len(paths), sum(p["done"] for p in paths),
                      policy.params[-1][0]), flush=True)
