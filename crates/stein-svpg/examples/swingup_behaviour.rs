@@ -160,8 +160,14 @@ fn train_and_test<E: PolicyGradient, K: Repulsion>(
     // them to their end.
     let (mut episodes, mut terminated, mut restarted_samples) = (0usize, 0usize, 0usize);
     let samples_per_iteration = run.params().agents() * run.params().envs_per_agent() * HORIZON;
+    // The highest best-agent training return so far and its iteration (the
+    // authors' curves are read at their maximum).
+    let mut peak = (f64::NEG_INFINITY, 0usize);
     for i in 1..=iterations {
         let s = run.step()?;
+        if s.best_return > peak.0 {
+            peak = (s.best_return, i);
+        }
         let mut first_ended = std::collections::HashSet::new();
         for e in run.last_episodes() {
             episodes += 1;
@@ -174,11 +180,13 @@ fn train_and_test<E: PolicyGradient, K: Repulsion>(
             let log_std: Vec<f32> = run.agent().actor.extra()?.flatten_all()?.to_vec1()?;
             let iters = if i % 100 == 0 { 100 } else { i % 100 };
             println!(
-                "iteration {i}: best training return {:.1}, mean {:.1}, log-std per agent {log_std:.2?}; \
-                 last {iters} iterations: {terminated} of {episodes} training episodes left the track, \
-                 {:.2}% of samples after a copy's first episode did",
+                "iteration {i}: best training return {:.1}, mean {:.1}, highest so far {:.1} (iteration {}), \
+                 log-std per agent {log_std:.2?}; last {iters} iterations: {terminated} of {episodes} \
+                 training episodes left the track, {:.2}% of samples after a copy's first episode did",
                 s.best_return,
                 s.mean_return,
+                peak.0,
+                peak.1,
                 100.0 * restarted_samples as f64 / (iters * samples_per_iteration) as f64
             );
             (episodes, terminated, restarted_samples) = (0, 0, 0);

@@ -16,7 +16,11 @@ rebuild of rllab's `CartpoleSwingupEnv` in stein-envs'
 
 `python3 authors_reinforce_numpy.py [iterations 1000] [adam step 5e-3] [seed 100] [CSV]`
 (`--check` tests the backward against finite differences instead; with CSV,
-every iteration's `AverageReturn` is also written there, one per line)
+every iteration's `AverageReturn` is also written there, one per line).
+`python3 authors_reinforce_numpy.py --peak CSV...` reads such files, one per
+agent of one run, and prints the SVPG authors' statistic (their plotting
+notebook's): the best agent's `AverageReturn` at each iteration, maximum over
+iterations, and each agent's own maximum.
 prints, every 50 iterations, the mean undiscounted return of the iteration's
 paths (rllab's `AverageReturn` for one agent), how many paths there were and how
 many left the track. Needs `pip install box2d numpy`.
@@ -143,9 +147,20 @@ def check_gradient():
     assert worst < 1e-6
 
 
+def peak(files):
+    runs = np.array([np.loadtxt(f) for f in files])
+    best = runs.max(0)
+    print("best agent's AverageReturn per iteration: maximum %.1f at iteration %d" % (best.max(), best.argmax() + 1))
+    print("each agent's maximum:", " ".join("%.1f" % r.max() for r in runs))
+    print("agents above 300 on some iteration: %d of %d" % (int((runs.max(1) > 300).sum()), len(runs)))
+
+
 def main():
     if sys.argv[1:2] == ["--check"]:
         check_gradient()
+        return
+    if sys.argv[1:2] == ["--peak"]:
+        peak(sys.argv[2:])
         return
     iterations = int(sys.argv[1]) if len(sys.argv) > 1 else 1000
     lr = float(sys.argv[2]) if len(sys.argv) > 2 else 5e-3
