@@ -71,21 +71,47 @@ impl Rollout {
     /// (`whole_paths`), instead of the restarted episodes that the rollout's
     /// end cuts.
     pub fn keep_first_episodes(&mut self) {
+        self.keep_first_episodes_until(usize::MAX);
+    }
+
+    /// As [`Rollout::keep_first_episodes`], but each particle keeps its
+    /// copies' first episodes in copy order only until they hold
+    /// `min_samples` samples: whole paths, one after another, until the batch
+    /// is full, as rllab's batch sampler draws them (the last path kept runs
+    /// to its end). With more copies than the batch needs when no episode ends
+    /// early, an agent whose episodes end early still gets `min_samples`
+    /// samples; with too few, it gets what its copies hold.
+    pub fn keep_first_episodes_until(&mut self, min_samples: usize) {
         let nc = self.num_copies();
-        let mut weights = vec![0.0f32; self.steps * nc];
-        for c in 0..nc {
-            for t in 0..self.steps {
-                weights[t * nc + c] = 1.0;
-                let i = t * nc + c;
-                if self.terminated[i] || self.truncated[i] {
+        let e = self.envs_per_particle;
+        let first_len = |c: usize| {
+            (0..self.steps)
+                .find(|&t| self.terminated[t * nc + c] || self.truncated[t * nc + c])
+                .map_or(self.steps, |t| t + 1)
+        };
+        let mut kept = vec![false; nc];
+        for i in 0..self.n {
+            let mut samples = 0;
+            for c in i * e..(i + 1) * e {
+                if samples >= min_samples {
                     break;
                 }
+                kept[c] = true;
+                samples += first_len(c);
+            }
+        }
+        let mut weights = vec![0.0f32; self.steps * nc];
+        for c in (0..nc).filter(|&c| kept[c]) {
+            for t in 0..first_len(c) {
+                weights[t * nc + c] = 1.0;
             }
         }
         let mut seen = vec![false; nc];
         self.episodes.retain(|ep| {
-            seen.get_mut(ep.copy)
-                .is_some_and(|s| !std::mem::replace(s, true))
+            kept.get(ep.copy).copied().unwrap_or(false)
+                && seen
+                    .get_mut(ep.copy)
+                    .is_some_and(|s| !std::mem::replace(s, true))
         });
         self.weights = Some(weights);
     }

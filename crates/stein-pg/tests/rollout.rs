@@ -140,6 +140,51 @@ fn keep_first_episodes_weighs_out_the_restarted_episodes() -> R {
 }
 
 #[test]
+fn keep_first_episodes_until_fills_each_batch_with_whole_paths_in_copy_order() -> R {
+    let (n, e, steps) = (2, 4, 20);
+    let (_, full) = short_cartpole_rollout(n, e, steps, 3, 2)?;
+    let nc = n * e;
+    let first_len = |c: usize| {
+        (0..steps)
+            .find(|&t| full.terminated[t * nc + c] || full.truncated[t * nc + c])
+            .map(|t| t + 1)
+    };
+    for min_samples in [1, 8, 12, 1000] {
+        let mut r = full.clone();
+        r.keep_first_episodes_until(min_samples);
+        let w = r.weights.clone().ok_or("weights")?;
+        for i in 0..n {
+            // The shortest prefix of the particle's copies whose first
+            // episodes reach min_samples (all of them if none does).
+            let mut samples = 0;
+            for c in i * e..(i + 1) * e {
+                let kept = samples < min_samples;
+                let len = first_len(c).ok_or("every first episode ends by step 7")?;
+                if kept {
+                    samples += len;
+                }
+                for t in 0..steps {
+                    assert_eq!(
+                        w[t * nc + c],
+                        f32::from(kept && t < len),
+                        "copy {c} step {t}"
+                    );
+                }
+                let eps = r.episodes.iter().filter(|ep| ep.copy == c).count();
+                assert_eq!(eps, usize::from(kept), "copy {c}");
+            }
+        }
+    }
+    // Without a bound it is keep_first_episodes.
+    let (mut a, mut b) = (full.clone(), full);
+    a.keep_first_episodes_until(usize::MAX);
+    b.keep_first_episodes();
+    assert_eq!(a.weights, b.weights);
+    assert_eq!(a.episodes, b.episodes);
+    Ok(())
+}
+
+#[test]
 fn ensemble_policy_gradients_equal_single_agents_on_their_own_data() -> R {
     // Particle i's row of the ensemble's [n, P] policy gradient equals the gradient
     // of a one-particle agent with its parameters on its own copies' data.

@@ -16,7 +16,7 @@
 //!   [method independent|svpg|joint] [objective return|per-sample] [actor output gain 0.01] \
 //!   [initial states CSV, or none] [estimator a2c|reinforce|reinforce-returns] \
 //!   [weight init orthogonal|glorot] [episodes per agent per iteration 20] \
-//!   [sampling fresh|complete]`
+//!   [sampling fresh|complete|whole]`
 //!
 //! With a CSV of initial states (one `x,xd,th,thd` per line), every training
 //! and test episode starts from a state drawn from it (stein-envs'
@@ -33,7 +33,9 @@
 //! standardised over the batch. `glorot` draws every weight matrix as rllab's
 //! MLP does (`WeightInit::GlorotUniform`; pass output gain 1 for rllab's).
 //! `complete` is `Sampling::CompletePaths`: only each env copy's first
-//! episode enters the estimate, whole, as rllab's batch sampler collects paths.
+//! episode enters the estimate, whole, as rllab's batch sampler collects paths;
+//! `whole` is `Sampling::WholePaths`, which also fills the batch to its size
+//! with more whole paths (from twice the copies), as rllab's sampler does.
 
 use candle_core::{Device, Tensor};
 use rand::SeedableRng;
@@ -109,7 +111,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     params.sampling = match args.get(13).map(String::as_str) {
         None | Some("fresh") => Sampling::FreshEpisodes,
         Some("complete") => Sampling::CompletePaths,
-        Some(other) => return Err(format!("argument 13 ({other:?}): fresh or complete").into()),
+        // rllab's sampler: whole paths until the episodes' samples are
+        // drawn, from twice as many copies.
+        Some("whole") => {
+            let min_samples = params.num_envs * HORIZON;
+            params.num_envs *= 2;
+            Sampling::WholePaths { min_samples }
+        }
+        Some(other) => {
+            return Err(format!("argument 13 ({other:?}): fresh, complete or whole").into())
+        }
     };
     let a2c = A2cParams {
         gamma: 0.99,

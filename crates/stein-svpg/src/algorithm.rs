@@ -292,8 +292,10 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
         let mut rollout = self
             .collector
             .collect(&self.agent, p.num_steps, &mut self.rng)?;
-        if p.sampling == Sampling::CompletePaths {
-            rollout.keep_first_episodes();
+        match p.sampling {
+            Sampling::CompletePaths => rollout.keep_first_episodes(),
+            Sampling::WholePaths { min_samples } => rollout.keep_first_episodes_until(min_samples),
+            Sampling::FreshEpisodes | Sampling::Continuing => {}
         }
         let mut times = StepTimes {
             rollout: self.collector.last_times(),

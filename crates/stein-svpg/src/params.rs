@@ -77,6 +77,13 @@ pub enum Sampling {
     /// whole paths; here a batch with early ends is smaller instead. Checkpoints
     /// as `FreshEpisodes`.
     CompletePaths,
+    /// As `CompletePaths`, but each particle keeps its copies' first episodes
+    /// in copy order only until they hold `min_samples` samples
+    /// (`Rollout::keep_first_episodes_until`): rllab's batch sampler, whole
+    /// paths one after another until the batch is full. Give it more copies
+    /// (`num_envs`) than `min_samples` needs when no episode ends early, so
+    /// that an agent whose episodes end early still fills its batch.
+    WholePaths { min_samples: usize },
     /// Env copies run on across iterations (A2C-style n-step rollouts of
     /// `num_steps` steps). Episodes in progress live inside the envs, which do
     /// not snapshot, so such a run cannot be checkpointed.

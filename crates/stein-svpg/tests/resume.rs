@@ -36,7 +36,11 @@ fn temp_dir(tag: &str) -> std::path::PathBuf {
 
 #[test]
 fn resumed_run_matches_uninterrupted_bit_for_bit() {
-    for sampling in [Sampling::FreshEpisodes, Sampling::CompletePaths] {
+    for sampling in [
+        Sampling::FreshEpisodes,
+        Sampling::CompletePaths,
+        Sampling::WholePaths { min_samples: 40 },
+    ] {
         resumes_bit_for_bit(sampling);
     }
 }
