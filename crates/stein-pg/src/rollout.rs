@@ -90,14 +90,14 @@ impl Rollout {
                 .map_or(self.steps, |t| t + 1)
         };
         let mut kept = vec![false; nc];
-        for i in 0..self.n {
+        for (i, copies) in kept.chunks_mut(e.max(1)).enumerate() {
             let mut samples = 0;
-            for c in i * e..(i + 1) * e {
+            for (j, keep) in copies.iter_mut().enumerate() {
                 if samples >= min_samples {
                     break;
                 }
-                kept[c] = true;
-                samples += first_len(c);
+                *keep = true;
+                samples += first_len(i * e + j);
             }
         }
         let mut weights = vec![0.0f32; self.steps * nc];
