@@ -20,7 +20,9 @@ every iteration's `AverageReturn` is also written there, one per line).
 `python3 authors_reinforce_numpy.py --peak CSV...` reads such files, one per
 agent of one run, and prints the SVPG authors' statistic (their plotting
 notebook's): the best agent's `AverageReturn` at each iteration, maximum over
-iterations, and each agent's own maximum.
+iterations, and each agent's own maximum. With `REDUCED=1` in the
+environment it learns on stein-envs' reduced model from the sampled state
+instead of on Box2D.
 prints, every 50 iterations, the mean undiscounted return of the iteration's
 paths (rllab's `AverageReturn` for one agent), how many paths there were and how
 many left the track. Needs `pip install box2d numpy`.
@@ -31,7 +33,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "stein-envs", "scripts"))
-from rllab_cartpole_box2d import box2d_step, build, observe, reset_sample, rllab_reset  # noqa: E402
+from rllab_cartpole_box2d import box2d_step, build, observe, reduced_step, reset_sample, rllab_reset  # noqa: E402
 
 HIDDEN = (100, 50, 25)
 BATCH, HORIZON, GAMMA, WORLDS = 5000, 500, 0.99, 10
@@ -77,22 +79,50 @@ class Policy:
         return grads
 
 
+class ReducedWorld:
+    """The reduced model of stein-envs (`reduced_step`) from the sampled state,
+    in place of Box2D (`REDUCED=1` in the environment)."""
+
+    def reset(self, rng):
+        self.s = reset_sample(rng)
+
+    def observe(self):
+        return self.s
+
+    def step(self, force):
+        self.s = reduced_step(self.s, force)
+        return self.s
+
+
+class Box2dWorld:
+    def __init__(self):
+        self.w = build()
+
+    def reset(self, rng):
+        rllab_reset(*self.w, reset_sample(rng))
+
+    def observe(self):
+        return observe(self.w[1], self.w[2])
+
+    def step(self, force):
+        world, cart, pole, _ = self.w
+        return box2d_step(world, cart, pole, force)
+
+
 def sample_paths(policy, worlds, rng):
     """Whole paths until the batch holds BATCH samples (rllab's sampler)."""
-    paths, started = [], 0
+    paths = []
     live = []
     for w in worlds:
-        rllab_reset(*w, reset_sample(rng))
+        w.reset(rng)
         live.append({"w": w, "obs": [], "act": [], "rew": [], "done": False})
-        started += 1
     while live:
-        obs = np.array([observe(p["w"][1], p["w"][2]) for p in live])
+        obs = np.array([p["w"].observe() for p in live])
         mu, _ = policy.forward(obs)
         act = mu + np.exp(policy.params[-1][0]) * rng.standard_normal(len(live))
         nxt = []
         for p, o, a in zip(live, obs, act):
-            world, cart, pole, _ = p["w"]
-            s = box2d_step(world, cart, pole, 10.0 * np.clip(a, -1, 1))
+            s = p["w"].step(10.0 * np.clip(a, -1, 1))
             done = abs(s[0]) > 3
             p["obs"].append(o)
             p["act"].append(a)
@@ -101,7 +131,7 @@ def sample_paths(policy, worlds, rng):
                 p["done"] = done
                 paths.append(p)
                 if sum(len(q["rew"]) for q in paths) + sum(len(q["rew"]) for q in live if q is not p) < BATCH:
-                    rllab_reset(*p["w"], reset_sample(rng))
+                    p["w"].reset(rng)
                     nxt.append({"w": p["w"], "obs": [], "act": [], "rew": [], "done": False})
             else:
                 nxt.append(p)
@@ -168,7 +198,8 @@ def main():
     log = open(sys.argv[4], "w") if len(sys.argv) > 4 else None
     rng = np.random.default_rng(seed)
     policy = Policy(rng)
-    worlds = [build() for _ in range(WORLDS)]
+    world = ReducedWorld if os.environ.get("REDUCED") else Box2dWorld
+    worlds = [world() for _ in range(WORLDS)]
     m = [np.zeros_like(p) for p in policy.params]
     v = [np.zeros_like(p) for p in policy.params]
     for it in range(1, iterations + 1):
