@@ -98,7 +98,7 @@ pub fn normalize_rows_weighted(x: &Tensor, weights: Option<&Tensor>) -> Result<T
         return normalize_rows(x);
     };
     let count = w.sum_keepdim(1)?;
-    let centred = x.broadcast_sub(&mean_rows_keepdim(x, weights)?)?;
+    let centred = x.broadcast_sub(&(x * w)?.sum_keepdim(1)?.div(&count)?)?;
     let dof = (&count - 1.0)?.maximum(1.0)?;
     let std = (centred.sqr()? * w)?.sum_keepdim(1)?.div(&dof)?.sqrt()?;
     let single = count.le(1.0)?;

@@ -84,25 +84,29 @@ impl Rollout {
     pub fn keep_first_episodes_until(&mut self, min_samples: usize) {
         let nc = self.num_copies();
         let e = self.envs_per_particle;
-        let first_len = |c: usize| {
-            (0..self.steps)
-                .find(|&t| self.terminated[t * nc + c] || self.truncated[t * nc + c])
-                .map_or(self.steps, |t| t + 1)
-        };
+        // Each copy's first episode's length (the whole rollout if it never
+        // ended).
+        let first_len: Vec<usize> = (0..nc)
+            .map(|c| {
+                (0..self.steps)
+                    .find(|&t| self.terminated[t * nc + c] || self.truncated[t * nc + c])
+                    .map_or(self.steps, |t| t + 1)
+            })
+            .collect();
         let mut kept = vec![false; nc];
-        for (i, copies) in kept.chunks_mut(e.max(1)).enumerate() {
+        for (copies, lens) in kept.chunks_mut(e.max(1)).zip(first_len.chunks(e.max(1))) {
             let mut samples = 0;
-            for (j, keep) in copies.iter_mut().enumerate() {
+            for (keep, len) in copies.iter_mut().zip(lens) {
                 if samples >= min_samples {
                     break;
                 }
                 *keep = true;
-                samples += first_len(i * e + j);
+                samples += len;
             }
         }
         let mut weights = vec![0.0f32; self.steps * nc];
         for c in (0..nc).filter(|&c| kept[c]) {
-            for t in 0..first_len(c) {
+            for t in 0..first_len[c] {
                 weights[t * nc + c] = 1.0;
             }
         }

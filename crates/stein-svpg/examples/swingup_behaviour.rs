@@ -183,7 +183,7 @@ fn train_and_test<E: PolicyGradient, K: Repulsion>(
         for e in run.last_episodes() {
             episodes += 1;
             terminated += usize::from(e.terminated);
-            if first_ended.insert((e.particle, e.copy)) && e.terminated {
+            if first_ended.insert(e.copy) && e.terminated {
                 restarted_samples += HORIZON - e.len;
             }
         }

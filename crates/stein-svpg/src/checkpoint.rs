@@ -1,7 +1,7 @@
 //! Checkpoints of a run and resuming from them.
 //!
-//! With fresh episodes each iteration ([`Sampling::FreshEpisodes`] or
-//! [`Sampling::CompletePaths`]) the whole state of a run between iterations
+//! With fresh episodes each iteration (every [`Sampling`] but
+//! [`Sampling::Continuing`]) the whole state of a run between iterations
 //! is the particles and the critics, their Adam moments, the run's RNG, every
 //! iteration's stats and what the repulsion learns; a checkpoint holds all of it
 //! in one safetensors file (written atomically), so a resumed run takes exactly

@@ -74,8 +74,8 @@ pub enum Sampling {
     /// episode ended and the iteration's end cuts the restarted one, so its
     /// last returns miss what follows (without a critic, a penalty for leaving
     /// the track that comes after the cut). rllab tops the batch up with more
-    /// whole paths; here a batch with early ends is smaller instead. Checkpoints
-    /// as `FreshEpisodes`.
+    /// whole paths (`WholePaths`); here a batch with early ends is smaller
+    /// instead. Checkpoints as `FreshEpisodes`.
     CompletePaths,
     /// As `CompletePaths`, but each particle keeps its copies' first episodes
     /// in copy order only until they hold `min_samples` samples
