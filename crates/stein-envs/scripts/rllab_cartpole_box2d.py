@@ -23,6 +23,13 @@ What it prints (`pip install box2d numpy`, then `python3 rllab_cartpole_box2d.py
 20000) states `x,xd,th,thd` that rllab's env is in after the first step from its
 reset (zero force in that step), one per line, for stein-envs' `InitialStates`
 (used by stein-svpg's `swingup_behaviour` example).
+
+`python3 rllab_cartpole_box2d.py --trajectory FILE` writes
+`tests/fixtures/rllab_cartpole_box2d.csv` style rows instead: in one fresh world,
+12 episodes of 60 steps, each from rllab's reset at a sampled state, under
+random forces; one row per step, `episode,step,x0,xd0,th0,thd0,force,x,xd,th,thd`
+(the state rllab's reset set, the force, the observation after the step), for
+stein-envs' Box2D solver test (`tests/box2d_cartpole.rs`).
 """
 import sys
 import numpy as np
@@ -144,8 +151,27 @@ def table(path, n):
     np.savetxt(path, np.array(rows), fmt="%.6f", delimiter=",")
 
 
+def trajectory(path):
+    rng = np.random.default_rng(2024)
+    world, cart, pole, initial = build()
+    rows = []
+    for episode in range(12):
+        s0 = reset_sample(rng)
+        rllab_reset(world, cart, pole, initial, s0)
+        for step in range(60):
+            force = float(rng.uniform(-12, 12))  # past the bound too: the env clips
+            s = box2d_step(world, cart, pole, force)
+            rows.append([episode, step, *s0, force, *s])
+    with open(path, "w") as f:
+        f.write("episode,step,x0,xd0,th0,thd0,force,x,xd,th,thd\n")
+        for r in rows:
+            f.write("%d,%d," % (r[0], r[1]) + ",".join(repr(float(v)) for v in r[2:]) + "\n")
+
+
 if __name__ == "__main__":
-    if len(sys.argv) > 2 and sys.argv[1] == "--table":
+    if len(sys.argv) > 2 and sys.argv[1] == "--trajectory":
+        trajectory(sys.argv[2])
+    elif len(sys.argv) > 2 and sys.argv[1] == "--table":
         table(sys.argv[2], int(sys.argv[3]) if len(sys.argv) > 3 else 20000)
     else:
         main()

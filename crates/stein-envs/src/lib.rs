@@ -56,8 +56,8 @@ pub use env::{Action, Env, StepInfo, Transition};
 pub use error::{EnvError, Result};
 pub use space::Space;
 pub use tasks::{
-    Cartpole, CartpoleTask, DoublePendulum, Hopper, MazeReward, MultiGoal, RewardMode,
-    RllabMountainCar, Route, Swimmer, TwoRouteMaze,
+    Box2dCartpole, Cartpole, CartpoleDynamics, CartpoleTask, DoublePendulum, Hopper, MazeReward,
+    MultiGoal, RewardMode, RllabMountainCar, Route, Swimmer, TwoRouteMaze,
 };
 pub use vec_env::{VecActions, VecEnv, VecStep};
 

@@ -71,6 +71,11 @@ pub static REGISTRY: &[EnvSpec] = &[
     EnvSpec::new("RllabCartpoleSwingup-v0", Some(CARTPOLE_HORIZON), || {
         Box::new(Cartpole::swingup())
     }),
+    EnvSpec::new(
+        "RllabCartpoleSwingupBox2d-v0",
+        Some(CARTPOLE_HORIZON),
+        || Box::new(Cartpole::swingup_box2d()),
+    ),
     EnvSpec::new("RllabCartpole-v0", Some(CARTPOLE_HORIZON), || {
         Box::new(Cartpole::balance())
     }),

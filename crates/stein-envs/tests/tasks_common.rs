@@ -20,6 +20,10 @@ fn all() -> Vec<(Maker, usize)> {
             1,
         ),
         (
+            Box::new(|| Box::new(Cartpole::swingup_box2d()) as Box<dyn Env>),
+            1,
+        ),
+        (
             Box::new(|| Box::new(Cartpole::balance()) as Box<dyn Env>),
             1,
         ),

@@ -14,7 +14,7 @@
 //! Run: `cargo run --release -p stein-svpg --example swingup_behaviour -- \
 //!   [iterations 1000] [agents 2] [adam step 1e-3] [seed 100] [initial log-std 0] \
 //!   [method independent|svpg|joint] [objective return|per-sample] [actor output gain 0.01] \
-//!   [initial states CSV, or none] [estimator a2c|reinforce|reinforce-returns] \
+//!   [initial states CSV, none, or box2d] [estimator a2c|reinforce|reinforce-returns] \
 //!   [weight init orthogonal|glorot] [episodes per agent per iteration 20] \
 //!   [sampling fresh|complete|whole]`
 //!
@@ -22,6 +22,8 @@
 //! and test episode starts from a state drawn from it (stein-envs'
 //! `InitialStates`); `crates/stein-envs/scripts/rllab_cartpole_box2d.py --table`
 //! writes the states rllab's Box2D cart-pole is in after its first step.
+//! `box2d` there instead trains and tests on `RllabCartpoleSwingupBox2d-v0`,
+//! the cart-pole stepped by Box2D's own solver with rllab's reset.
 //!
 //! `per-sample` is `SvpgParams::code()`: the scale of `grad J` in the SVPG
 //! authors' released code (the mean over samples, not the trajectory return),
@@ -47,7 +49,6 @@ use stein_kernels::Rbf;
 use stein_pg::{A2cParams, PolicyGradient, ReinforceParams, WeightInit};
 use stein_svpg::{KernelRepulsion, Method, Repulsion, Sampling, Svpg, SvpgParams};
 
-const ENV: &str = "RllabCartpoleSwingup-v0";
 const HORIZON: usize = 500;
 
 fn arg<T: std::str::FromStr>(args: &[String], i: usize, default: T) -> Result<T, String> {
@@ -81,13 +82,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
 
     let actor_output_gain: f64 = arg(&args, 8, 0.01)?;
+    // `box2d` steps rllab's world with Box2D's solver (stein-envs'
+    // `CartpoleDynamics::Box2d`) instead of the reduced model.
+    let env_id = match args.get(9).map(String::as_str) {
+        Some("box2d") => "RllabCartpoleSwingupBox2d-v0",
+        _ => "RllabCartpoleSwingup-v0",
+    };
     let initial_states: Option<Arc<[Vec<f64>]>> = match args.get(9).map(String::as_str) {
-        None | Some("none") => None,
+        None | Some("none") | Some("box2d") => None,
         Some(path) => Some(read_states(path)?.into()),
     };
     // An env copy, starting from the listed states where there are some.
     let make_env = |k: u64| -> Result<Box<dyn Env>, Box<dyn std::error::Error>> {
-        let env = stein_envs::registry::make(ENV)?;
+        let env = stein_envs::registry::make(env_id)?;
         Ok(match &initial_states {
             Some(states) => Box::new(InitialStates::new(env, states.clone(), seed ^ (k << 32))?),
             None => env,

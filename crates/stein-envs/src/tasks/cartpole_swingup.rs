@@ -69,6 +69,7 @@
 //!
 //! Observation (both): `[x, xd, th, thd]`; state: the same four numbers in f64.
 
+use super::box2d::{Body, Joint, Vec2, World};
 use crate::env::{Action, Env, StepInfo};
 use crate::error::Result;
 use crate::space::Space;
@@ -109,6 +110,160 @@ pub enum CartpoleTask {
     Swingup,
     /// `CartpoleEnv`: from near upright, reward `10 - (1 - cos th) - 1e-5 F^2`.
     Balance,
+}
+
+/// Which model of rllab's Box2D world steps the cart-pole.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CartpoleDynamics {
+    /// The reduced-coordinate model ([`integrate`]): the continuous equations,
+    /// semi-implicit Euler, conserves energy with no force; episodes start at
+    /// the sampled state.
+    #[default]
+    Reduced,
+    /// Box2D's own step ([`Box2dCartpole`]): the joint solver loses energy
+    /// as Box2D's does, and rllab's reset (cart moved, pole body left at the
+    /// origin, joined by the first step) is kept.
+    Box2d,
+}
+
+/// Index of the cart in [`Box2dCartpole`]'s world.
+const CART: usize = 0;
+/// Index of the pole.
+const POLE: usize = 1;
+/// Index of the static track.
+const TRACK: usize = 2;
+
+/// rllab's cart-pole world as Box2D 2.3 steps it ([`super::box2d`]), built as
+/// rllab's `cartpole.xml.mako` builds it: a 1.1547 x 0.8660 cart of density 1
+/// centred at half its height, a 0.1 x 1.0 pole of density 1 from the cart's
+/// top upward, a static track at `y = -0.1`; a revolute joint cart-pole at the
+/// cart's top, a prismatic joint track-cart with no anchors or axis (Box2D's
+/// defaults: the bodies' origins, the x axis, so the first step pulls the cart
+/// down onto the track's line); gravity `(0, -10)`, time step 0.05 s, 8
+/// velocity and 3 position iterations, warm starting on. The joints are
+/// solved in the order Box2D's island visits them (revolute, then prismatic).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Box2dCartpole {
+    world: World,
+    /// The bodies as built (rllab's reset restores them).
+    built: Vec<Body>,
+}
+
+impl Default for Box2dCartpole {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Box2dCartpole {
+    /// Numbers in [`Self::state`]: per body (cart, pole) `c.x, c.y, a, v.x,
+    /// v.y, w`, per joint (revolute, prismatic) its two accumulated impulses,
+    /// and the last step's `1 / dt` (warm starting's memory).
+    pub const STATE_LEN: usize = 2 * 6 + 2 * 2 + 1;
+
+    /// A fresh world, as rllab's XML builds it.
+    pub fn new() -> Self {
+        // The XML's cart is 4/sqrt(12) x 3/sqrt(12) (area 1); pybox2d takes
+        // the half extents in double precision and stores them as f32.
+        let cart_w = (4.0 / 12f64.sqrt()) as f32;
+        let cart_h = (3.0 / 12f64.sqrt()) as f32;
+        let cart_mass = cart_w * cart_h;
+        let cart = Body::new(
+            Vec2::new(0.0, (3.0 / 12f64.sqrt() / 2.0) as f32),
+            0.0,
+            Vec2::default(),
+            cart_mass,
+            cart_mass * (cart_w * cart_w + cart_h * cart_h) / 12.0,
+        );
+        let pole_mass = POLE_MASS as f32;
+        let pole = Body::new(
+            Vec2::new(0.0, cart_h),
+            0.0,
+            Vec2::new(0.0, 0.5),
+            pole_mass,
+            pole_mass * (0.1 * 0.1 + 1.0) / 12.0,
+        );
+        let track = Body::new(Vec2::new(0.0, -0.1), 0.0, Vec2::default(), 0.0, 0.0);
+        let bodies = vec![cart, pole, track];
+        let joints = vec![
+            Joint::revolute(&bodies, CART, POLE, Vec2::new(0.0, cart_h)),
+            Joint::prismatic(&bodies, TRACK, CART),
+        ];
+        Box2dCartpole {
+            built: bodies.clone(),
+            world: World {
+                bodies,
+                joints,
+                gravity: Vec2::new(0.0, -GRAVITY as f32),
+                velocity_iterations: 8,
+                position_iterations: 3,
+                inv_dt0: 0.0,
+            },
+        }
+    }
+
+    /// rllab's reset to `[x, xd, th, thd]`: restores the bodies as built,
+    /// moves the cart to `x` with velocity `xd` and turns the pole body about
+    /// its frame origin (still at the built pivot, `x = 0`) to `th` with
+    /// angular velocity `thd`. The joints keep their impulses.
+    pub fn reset(&mut self, s: [f64; 4]) {
+        self.world.bodies.clone_from(&self.built);
+        let [x, xd, th, thd] = s.map(|v| v as f32);
+        let cart = &mut self.world.bodies[CART];
+        let cart_origin = cart.origin();
+        cart.set_transform(Vec2::new(x, cart_origin.y), 0.0);
+        cart.v = Vec2::new(xd, 0.0);
+        let pole = &mut self.world.bodies[POLE];
+        let pole_origin = pole.origin();
+        pole.set_transform(pole_origin, th);
+        pole.w = thd;
+    }
+
+    /// One step of 0.05 s with a horizontal force `force` (N, in the cart's
+    /// frame, through its centre: rllab's `ApplyForce` at the cart's origin).
+    pub fn step(&mut self, force: f64) {
+        let cart = &mut self.world.bodies[CART];
+        let f = cart.world_vector(Vec2::new(force as f32, 0.0));
+        cart.apply_force_to_center(f);
+        self.world.step(DT as f32);
+    }
+
+    /// rllab's observation `[x, xd, th, thd]`: the cart's x position and
+    /// velocity, the pole body's angle and angular velocity.
+    pub fn observe(&self) -> [f64; 4] {
+        let (cart, pole) = (&self.world.bodies[CART], &self.world.bodies[POLE]);
+        [cart.origin().x, cart.v.x, pole.a, pole.w].map(f64::from)
+    }
+
+    /// The whole world, [`Self::STATE_LEN`] numbers.
+    pub fn state(&self) -> Vec<f64> {
+        let mut out = Vec::with_capacity(Self::STATE_LEN);
+        for b in &self.world.bodies[..TRACK] {
+            out.extend([b.c.x, b.c.y, b.a, b.v.x, b.v.y, b.w].map(f64::from));
+        }
+        for j in &self.world.joints {
+            let p = j.accumulated_impulse();
+            out.extend([p.x, p.y].map(f64::from));
+        }
+        out.push(f64::from(self.world.inv_dt0));
+        out
+    }
+
+    /// Restores a world from [`Self::state`]'s numbers (rounded to f32).
+    /// The caller checks the length and finiteness.
+    fn set_state(&mut self, state: &[f64]) {
+        let v: Vec<f32> = state.iter().map(|&x| x as f32).collect();
+        for (b, chunk) in self.world.bodies[..TRACK].iter_mut().zip(v.chunks(6)) {
+            b.c = Vec2::new(chunk[0], chunk[1]);
+            b.a = chunk[2];
+            b.v = Vec2::new(chunk[3], chunk[4]);
+            b.w = chunk[5];
+        }
+        for (j, chunk) in self.world.joints.iter_mut().zip(v[12..16].chunks(2)) {
+            j.set_accumulated_impulse(Vec2::new(chunk[0], chunk[1]));
+        }
+        self.world.inv_dt0 = v[16];
+    }
 }
 
 /// Accelerations `(xdd, thdd)` of the reduced cart-pole model at state
@@ -186,7 +341,11 @@ pub fn reward(task: CartpoleTask, s: &[f64; 4], force: f64) -> f64 {
 #[derive(Debug, Clone)]
 pub struct Cartpole {
     task: CartpoleTask,
+    dynamics: CartpoleDynamics,
+    /// The observation `[x, xd, th, thd]` (with [`CartpoleDynamics::Box2d`],
+    /// read from `world` after each step).
     state: [f64; 4],
+    world: Box2dCartpole,
     rng: ChaCha8Rng,
     ready: bool,
     started: bool,
@@ -199,7 +358,9 @@ impl Cartpole {
     pub fn new(task: CartpoleTask) -> Self {
         Cartpole {
             task,
+            dynamics: CartpoleDynamics::Reduced,
             state: [0.0; 4],
+            world: Box2dCartpole::new(),
             rng: validate::rng_from_seed(0),
             ready: false,
             started: false,
@@ -211,6 +372,20 @@ impl Cartpole {
     /// rllab's `CartpoleSwingupEnv`.
     pub fn swingup() -> Self {
         Self::new(CartpoleTask::Swingup)
+    }
+
+    /// rllab's `CartpoleSwingupEnv` stepped by Box2D's solver
+    /// ([`CartpoleDynamics::Box2d`]), rllab's reset included.
+    pub fn swingup_box2d() -> Self {
+        Cartpole {
+            dynamics: CartpoleDynamics::Box2d,
+            ..Self::new(CartpoleTask::Swingup)
+        }
+    }
+
+    /// Which model steps it.
+    pub fn dynamics(&self) -> CartpoleDynamics {
+        self.dynamics
     }
 
     /// rllab's `CartpoleEnv` (balancing).
@@ -232,9 +407,10 @@ impl Cartpole {
 
 impl Env for Cartpole {
     fn name(&self) -> &'static str {
-        match self.task {
-            CartpoleTask::Swingup => "RllabCartpoleSwingup-v0",
-            CartpoleTask::Balance => "RllabCartpole-v0",
+        match (self.task, self.dynamics) {
+            (CartpoleTask::Swingup, CartpoleDynamics::Reduced) => "RllabCartpoleSwingup-v0",
+            (CartpoleTask::Swingup, CartpoleDynamics::Box2d) => "RllabCartpoleSwingupBox2d-v0",
+            (CartpoleTask::Balance, _) => "RllabCartpole-v0",
         }
     }
 
@@ -261,6 +437,12 @@ impl Env for Cartpole {
                 bounds.map(|b| rng.random_range(-0.05 * b..0.05 * b))
             }
         };
+        if self.dynamics == CartpoleDynamics::Box2d {
+            self.world.reset(self.state);
+            // rllab observes the bodies as set, before any step: the sampled
+            // state in Box2D's precision.
+            self.state = self.world.observe();
+        }
         self.ready = true;
         self.started = true;
         self.write_obs(obs);
@@ -268,9 +450,12 @@ impl Env for Cartpole {
     }
 
     fn step_into(&mut self, action: Action<'_>, obs: &mut [f32]) -> Result<StepInfo> {
-        let (name, task) = (self.name(), self.task);
+        let (name, task, dynamics) = (self.name(), self.task, self.dynamics);
         let flags = (&mut self.ready, self.started);
-        super::step_force_task(
+        let world = &self.world;
+        // The stepped world replaces the env's only once the step succeeded.
+        let mut stepped = None;
+        let info = super::step_force_task(
             name,
             &mut self.state,
             flags,
@@ -278,18 +463,52 @@ impl Env for Cartpole {
             obs,
             FORCE_MAX,
             |s, f| {
-                let next = integrate(s, f, DT);
+                let next = match dynamics {
+                    CartpoleDynamics::Reduced => integrate(s, f, DT),
+                    CartpoleDynamics::Box2d => {
+                        let mut w = world.clone();
+                        w.step(f);
+                        let next = w.observe();
+                        stepped = Some(w);
+                        next
+                    }
+                };
                 (next, reward(task, &next, f), is_done(task, &next))
             },
-        )
+        )?;
+        if let Some(w) = stepped {
+            self.world = w;
+        }
+        Ok(info)
     }
 
+    /// `[x, xd, th, thd]`; with [`CartpoleDynamics::Box2d`] the whole world
+    /// instead ([`Box2dCartpole::state`]).
     fn state(&self) -> Vec<f64> {
-        self.state.to_vec()
+        match self.dynamics {
+            CartpoleDynamics::Reduced => self.state.to_vec(),
+            CartpoleDynamics::Box2d => self.world.state(),
+        }
     }
 
     fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        validate::set_array_state(self.name(), &mut self.state, state)?;
+        match self.dynamics {
+            CartpoleDynamics::Reduced => {
+                validate::set_array_state(self.name(), &mut self.state, state)?
+            }
+            CartpoleDynamics::Box2d => {
+                validate::check_state(self.name(), state, Box2dCartpole::STATE_LEN)?;
+                if state.iter().any(|v| !(*v as f32).is_finite()) {
+                    // Box2D's world is single precision.
+                    return Err(crate::error::EnvError::NonFinite {
+                        env: self.name(),
+                        what: "state (beyond f32)",
+                    });
+                }
+                self.world.set_state(state);
+                self.state = self.world.observe();
+            }
+        }
         self.ready = true;
         self.started = true;
         Ok(())

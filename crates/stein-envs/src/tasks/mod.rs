@@ -20,6 +20,7 @@
 //! * a step that returns an error changes neither the env nor the caller's
 //!   observation buffer.
 
+pub mod box2d;
 pub mod cartpole_swingup;
 pub mod double_pendulum;
 pub mod hopper;
@@ -29,7 +30,7 @@ pub mod multigoal;
 mod physics;
 pub mod swimmer;
 
-pub use cartpole_swingup::{Cartpole, CartpoleTask};
+pub use cartpole_swingup::{Box2dCartpole, Cartpole, CartpoleDynamics, CartpoleTask};
 pub use double_pendulum::DoublePendulum;
 pub use hopper::Hopper;
 pub use maze::{MazeReward, Route, TwoRouteMaze};
