@@ -438,6 +438,12 @@ impl Env for Cartpole {
             }
         };
         if self.dynamics == CartpoleDynamics::Box2d {
+            // A seeded reset starts a fresh world, so that a seed fixes the
+            // trajectory; an unseeded one keeps the joints' warm-starting
+            // impulses, as rllab's env does between episodes.
+            if seed.is_some() {
+                self.world = Box2dCartpole::new();
+            }
             self.world.reset(self.state);
             // rllab observes the bodies as set, before any step: the sampled
             // state in Box2D's precision.
