@@ -181,10 +181,18 @@ fn train_and_test<E: PolicyGradient, K: Repulsion>(
     // The highest best-agent training return so far and its iteration (the
     // authors' curves are read at their maximum).
     let mut peak = (f64::NEG_INFINITY, 0usize);
+    // Each agent's highest mean training return, and on how many iterations
+    // it was above 300 (balancing for most of the episode).
+    let mut agent_peak = vec![f64::NEG_INFINITY; run.params().agents()];
+    let mut agent_above_300 = vec![0usize; run.params().agents()];
     for i in 1..=iterations {
         let s = run.step()?;
         if s.best_return > peak.0 {
             peak = (s.best_return, i);
+        }
+        for (k, &r) in s.returns.iter().enumerate() {
+            agent_peak[k] = agent_peak[k].max(r);
+            agent_above_300[k] += usize::from(r > 300.0);
         }
         let mut first_ended = std::collections::HashSet::new();
         for e in run.last_episodes() {
@@ -211,6 +219,9 @@ fn train_and_test<E: PolicyGradient, K: Repulsion>(
         }
     }
 
+    println!(
+        "each agent's highest mean training return: {agent_peak:.1?}; iterations above 300: {agent_above_300:?}"
+    );
     let agent = run.agent();
     // Joint trains one policy on every agent's samples.
     let policies = if method == Method::Joint { 1 } else { agents };
@@ -223,7 +234,9 @@ fn train_and_test<E: PolicyGradient, K: Repulsion>(
         for (env, o) in envs.iter_mut().zip(obs.iter_mut()) {
             env.reset_into(Some(1_000 + episode), o)?;
         }
-        let mut angle: Vec<f64> = envs.iter().map(|e| e.state()[2]).collect();
+        // The pole's angle from the observation `[x, xd, th, thd]` (the
+        // Box2D env's `state()` is its whole world).
+        let mut angle: Vec<f64> = obs.iter().map(|o| f64::from(o[2])).collect();
         let (mut ret, mut upright) = (vec![0.0; policies], vec![0usize; policies]);
         // Total angle the pole swept, in either direction.
         let mut swept = vec![0.0; policies];
@@ -239,7 +252,7 @@ fn train_and_test<E: PolicyGradient, K: Repulsion>(
                 let info =
                     envs[k].step_into(Action::Continuous(&actions[k..k + 1]), &mut obs[k])?;
                 ret[k] += info.reward;
-                let th = envs[k].state()[2];
+                let th = f64::from(obs[k][2]);
                 upright[k] += usize::from(th.cos() > 0.95);
                 swept[k] += (th - angle[k]).abs();
                 angle[k] = th;
@@ -248,14 +261,13 @@ fn train_and_test<E: PolicyGradient, K: Repulsion>(
             }
         }
         for k in 0..policies {
-            let s = envs[k].state();
             println!(
                 "reset {episode}, agent {k}: return {:.1}, upright {} of {HORIZON} steps, swept {:.1} turns, \
                  final angular velocity {:.1} rad/s{}",
                 ret[k],
                 upright[k],
                 swept[k] / std::f64::consts::TAU,
-                s[3],
+                obs[k][3],
                 if left_track[k] { ", left the track" } else { "" }
             );
         }

@@ -72,11 +72,27 @@ struct Task {
     horizon: usize,
 }
 
+/// The swing-up on stein-envs' reduced model (the quick profile).
 const SWINGUP: Task = Task {
     key: "swingup",
     env: "RllabCartpoleSwingup-v0",
     horizon: 500,
 };
+/// The swing-up stepped by Box2D's own solver, rllab's reset included (the
+/// paper profile). Box2D's velocity-level joint solver loses the pole's energy
+/// where the reduced model keeps it, and only on it do this project's agents
+/// learn to balance at the paper's scale (docs/stein-svpg.md, "Box2D's solver
+/// against the reduced model").
+const SWINGUP_BOX2D: Task = Task {
+    key: "swingup",
+    env: "RllabCartpoleSwingupBox2d-v0",
+    horizon: 500,
+};
+
+/// The swing-up task of `profile`.
+fn swingup(profile: crate::sweep::Profile) -> Task {
+    profile.pick(SWINGUP, SWINGUP_BOX2D)
+}
 const DPEND: Task = Task {
     key: "dpend",
     env: "RllabDoublePendulum-v0",
@@ -320,7 +336,7 @@ fn table1(ctx: &RunCtx) -> Result<Outcome> {
     let scale = ctx.profile.pick(QUICK, PAPER);
     let mut grid = Vec::new();
     for est in [Estimator::A2c, Estimator::Reinforce] {
-        for task in [SWINGUP, DPEND] {
+        for task in [swingup(ctx.profile), DPEND] {
             for method in METHODS {
                 grid.push((est, task, method));
             }
@@ -425,7 +441,7 @@ fn table1(ctx: &RunCtx) -> Result<Outcome> {
     // task: thresholds on swing-up (issues 5 and 14), reported on the double
     // pendulum.
     for est in [Estimator::A2c, Estimator::Reinforce] {
-        for task in [SWINGUP, DPEND] {
+        for task in [swingup(ctx.profile), DPEND] {
             let find = |m: Method| {
                 grid.iter()
                     .position(|(e, t, mm)| *e == est && t.key == task.key && *mm == m)
@@ -545,7 +561,7 @@ fn alpha_sweep(ctx: &RunCtx) -> Result<Outcome> {
             ctx,
             config,
             seed,
-            SWINGUP,
+            swingup(ctx.profile),
             Estimator::A2c,
             method,
             alpha,
