@@ -28,6 +28,20 @@
 //! Box2D's own states): one step differs by 0.0004 m/s in `xd`, 0.002 rad in
 //! `th` and 0.024 rad/s in `thd` on average (at most 0.007, 0.026 and 0.29).
 //!
+//! # Box2D's own step ([`CartpoleDynamics::Box2d`])
+//!
+//! Small as one step's difference is, it is systematic: Box2D's joint solver
+//! works on velocities, with no centripetal term, and then moves bodies to
+//! close the joints' gaps without changing their velocities, so the
+//! pendulum loses energy (0.46 of 0.52 J above rest in 20 s with no force,
+//! from `th = pi - 1`, `thd = 3`), where the equations above keep it.
+//! [`Box2dCartpole`] steps rllab's world with a port of Box2D 2.3's solver
+//! ([`super::box2d`]) and keeps rllab's reset; `tests/box2d_cartpole.rs`
+//! replays pybox2d's trajectories with it within 2e-5. The SVPG paper's
+//! swing-up results need it: on the reduced model this project's agents
+//! stall at a spinning policy, on Box2D's step they learn to balance
+//! (docs/stein-svpg.md).
+//!
 //! # Constants and their sources (rllab's `cartpole.xml.mako` and Box2D)
 //!
 //! | constant | value | source |
