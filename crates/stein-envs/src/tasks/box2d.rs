@@ -72,8 +72,28 @@ impl Vec2 {
     }
     /// `b2Mul(b2Rot(angle), self)`.
     fn rotate(self, angle: f32) -> Vec2 {
-        let (s, c) = (angle.sin(), angle.cos());
-        Vec2::new(c * self.x - s * self.y, s * self.x + c * self.y)
+        Rot::new(angle).apply(self)
+    }
+}
+
+/// Box2D's `b2Rot`: an angle's sine and cosine, computed once per use as
+/// Box2D does (`sinf`, `cosf`).
+#[derive(Debug, Clone, Copy)]
+struct Rot {
+    s: f32,
+    c: f32,
+}
+
+impl Rot {
+    fn new(angle: f32) -> Self {
+        Rot {
+            s: angle.sin(),
+            c: angle.cos(),
+        }
+    }
+    /// `b2Mul(q, v)`.
+    fn apply(self, v: Vec2) -> Vec2 {
+        Vec2::new(self.c * v.x - self.s * v.y, self.s * v.x + self.c * v.y)
     }
 }
 
@@ -319,15 +339,16 @@ impl PrismaticJoint {
     /// order in the velocity step and in another in the position step
     /// (`in_position_step`); both are kept so that the rounding is Box2D's.
     fn geometry(&self, ba: &Body, bb: &Body, in_position_step: bool) -> (Vec2, Vec2, f32, f32) {
-        let ra = self.local_anchor_a.sub(ba.local_center).rotate(ba.a);
-        let rb = self.local_anchor_b.sub(bb.local_center).rotate(bb.a);
+        let (qa, qb) = (Rot::new(ba.a), Rot::new(bb.a));
+        let ra = qa.apply(self.local_anchor_a.sub(ba.local_center));
+        let rb = qb.apply(self.local_anchor_b.sub(bb.local_center));
         let d = if in_position_step {
             bb.c.add(rb).sub(ba.c).sub(ra)
         } else {
             bb.c.sub(ba.c).add(rb).sub(ra)
         };
         // b2Cross(1.0, axis): the axis turned by 90 degrees.
-        let perp = Vec2::new(-self.local_x_axis_a.y, self.local_x_axis_a.x).rotate(ba.a);
+        let perp = qa.apply(Vec2::new(-self.local_x_axis_a.y, self.local_x_axis_a.x));
         (d, perp, d.add(ra).cross(perp), rb.cross(perp))
     }
 
@@ -416,6 +437,17 @@ pub struct World {
 }
 
 impl World {
+    /// Becomes a copy of `other`, reusing this world's buffers (a derived
+    /// `clone_from` would allocate).
+    pub fn copy_from(&mut self, other: &World) {
+        self.bodies.clone_from(&other.bodies);
+        self.joints.clone_from(&other.joints);
+        self.gravity = other.gravity;
+        self.velocity_iterations = other.velocity_iterations;
+        self.position_iterations = other.position_iterations;
+        self.inv_dt0 = other.inv_dt0;
+    }
+
     /// One `b2World::Step` of length `h` (see the module docs); clears the
     /// bodies' forces.
     pub fn step(&mut self, h: f32) {

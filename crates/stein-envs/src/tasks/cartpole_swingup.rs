@@ -233,6 +233,12 @@ impl Box2dCartpole {
         pole.w = thd;
     }
 
+    /// Becomes a copy of `other` without allocating.
+    pub fn copy_from(&mut self, other: &Box2dCartpole) {
+        self.world.copy_from(&other.world);
+        self.built.clone_from(&other.built);
+    }
+
     /// One step of 0.05 s with a horizontal force `force` (N, in the cart's
     /// frame, through its centre: rllab's `ApplyForce` at the cart's origin).
     pub fn step(&mut self, force: f64) {
@@ -360,6 +366,9 @@ pub struct Cartpole {
     /// read from `world` after each step).
     state: [f64; 4],
     world: Box2dCartpole,
+    /// Where a step computes the next world (its buffers reused), swapped
+    /// in once the step succeeded.
+    next_world: Box2dCartpole,
     rng: ChaCha8Rng,
     ready: bool,
     started: bool,
@@ -375,6 +384,7 @@ impl Cartpole {
             dynamics: CartpoleDynamics::Reduced,
             state: [0.0; 4],
             world: Box2dCartpole::new(),
+            next_world: Box2dCartpole::new(),
             rng: validate::rng_from_seed(0),
             ready: false,
             started: false,
@@ -472,9 +482,9 @@ impl Env for Cartpole {
     fn step_into(&mut self, action: Action<'_>, obs: &mut [f32]) -> Result<StepInfo> {
         let (name, task, dynamics) = (self.name(), self.task, self.dynamics);
         let flags = (&mut self.ready, self.started);
-        let world = &self.world;
         // The stepped world replaces the env's only once the step succeeded.
-        let mut stepped = None;
+        let (world, next_world) = (&self.world, &mut self.next_world);
+        let mut stepped = false;
         let info = super::step_force_task(
             name,
             &mut self.state,
@@ -486,18 +496,17 @@ impl Env for Cartpole {
                 let next = match dynamics {
                     CartpoleDynamics::Reduced => integrate(s, f, DT),
                     CartpoleDynamics::Box2d => {
-                        let mut w = world.clone();
-                        w.step(f);
-                        let next = w.observe();
-                        stepped = Some(w);
-                        next
+                        next_world.copy_from(world);
+                        next_world.step(f);
+                        stepped = true;
+                        next_world.observe()
                     }
                 };
                 (next, reward(task, &next, f), is_done(task, &next))
             },
         )?;
-        if let Some(w) = stepped {
-            self.world = w;
+        if stepped {
+            std::mem::swap(&mut self.world, &mut self.next_world);
         }
         Ok(info)
     }
