@@ -8,8 +8,8 @@
 //! `b2PrismaticJoint` (Catto, Box2D, the version pybox2d 2.3 wraps and rllab
 //! steps). One [`World::step`] of length `h`:
 //!
-//! 1. every dynamic body's velocity gets `h (g + F / m)` and its angular
-//!    velocity `h tau / I`;
+//! 1. every dynamic body's velocity gets `h (g + F / m)` (forces act through
+//!    the centres of mass here, so no torque);
 //! 2. each joint computes its effective mass at the current positions and
 //!    applies the impulse it accumulated in the previous step (warm starting,
 //!    scaled by the ratio of the step lengths: 0 on a world's first step);
@@ -26,6 +26,8 @@
 //! bodies without changing velocities, so a Box2D pendulum loses energy
 //! where the continuous equations conserve it: this is the difference that
 //! [`super::cartpole_swingup`]'s two dynamics models measure.
+
+use crate::error::{EnvError, Result};
 
 /// Box2D's `b2_linearSlop`: position error a joint may keep (m).
 const LINEAR_SLOP: f32 = 0.005;
@@ -223,8 +225,9 @@ pub enum Joint {
 impl Joint {
     /// A pin between bodies `a` and `b` of `bodies` at the world point
     /// `anchor` (pybox2d's `b2RevoluteJointDef(anchor=...)`).
-    pub fn revolute(bodies: &[Body], a: usize, b: usize, anchor: Vec2) -> Self {
-        Joint::Revolute(RevoluteJoint {
+    pub fn revolute(bodies: &[Body], a: usize, b: usize, anchor: Vec2) -> Result<Self> {
+        check_pair(bodies, a, b)?;
+        Ok(Joint::Revolute(RevoluteJoint {
             body_a: a,
             body_b: b,
             local_anchor_a: local_point(&bodies[a], anchor),
@@ -233,13 +236,14 @@ impl Joint {
             r_a: Vec2::default(),
             r_b: Vec2::default(),
             k: [0.0; 3],
-        })
+        }))
     }
 
     /// A slider of `b` along `a`'s x axis through both bodies' frame origins
     /// (`b2PrismaticJointDef`'s defaults: no anchor or axis given).
-    pub fn prismatic(bodies: &[Body], a: usize, b: usize) -> Self {
-        Joint::Prismatic(PrismaticJoint {
+    pub fn prismatic(bodies: &[Body], a: usize, b: usize) -> Result<Self> {
+        check_pair(bodies, a, b)?;
+        Ok(Joint::Prismatic(PrismaticJoint {
             body_a: a,
             body_b: b,
             local_anchor_a: Vec2::default(),
@@ -251,7 +255,7 @@ impl Joint {
             s1: 0.0,
             s2: 0.0,
             k: [0.0; 3],
-        })
+        }))
     }
 
     /// The impulse accumulated in the last step (what warm starting reuses).
@@ -269,6 +273,23 @@ impl Joint {
             Joint::Prismatic(j) => j.impulse = impulse,
         }
     }
+}
+
+/// A joint needs two distinct bodies of the world, not both static.
+fn check_pair(bodies: &[Body], a: usize, b: usize) -> Result<()> {
+    let reason = if a >= bodies.len() || b >= bodies.len() {
+        format!("bodies {a} and {b} of a world of {}", bodies.len())
+    } else if a == b {
+        format!("a joint between body {a} and itself")
+    } else if bodies[a].inv_mass == 0.0 && bodies[b].inv_mass == 0.0 {
+        format!("bodies {a} and {b} are both static")
+    } else {
+        return Ok(());
+    };
+    Err(EnvError::InvalidParam {
+        name: "joint bodies",
+        reason,
+    })
 }
 
 /// Box2D's `GetLocalPoint`: a world point in the body's frame.
@@ -422,21 +443,53 @@ impl PrismaticJoint {
 #[derive(Debug, Clone, PartialEq)]
 pub struct World {
     /// The bodies, by index.
-    pub bodies: Vec<Body>,
+    pub(crate) bodies: Vec<Body>,
     /// The joints, in the order the solver visits them.
-    pub joints: Vec<Joint>,
+    pub(crate) joints: Vec<Joint>,
     /// Gravity (m/s^2).
-    pub gravity: Vec2,
+    gravity: Vec2,
     /// Sweeps of the velocity solver per step.
-    pub velocity_iterations: usize,
+    velocity_iterations: usize,
     /// Largest number of sweeps of the position solver per step.
-    pub position_iterations: usize,
+    position_iterations: usize,
     /// `1 / dt` of the last step (0 before the first): warm starting scales
     /// the stored impulses by `dt * inv_dt0`, Box2D's `dtRatio`.
-    pub inv_dt0: f32,
+    pub(crate) inv_dt0: f32,
 }
 
 impl World {
+    /// A world of `bodies` joined by `joints` (solved in this order), made
+    /// with [`Joint::revolute`] and [`Joint::prismatic`] on the same bodies.
+    /// A joint whose bodies are not in `bodies` is an error.
+    pub fn new(
+        bodies: Vec<Body>,
+        joints: Vec<Joint>,
+        gravity: Vec2,
+        velocity_iterations: usize,
+        position_iterations: usize,
+    ) -> Result<Self> {
+        for j in &joints {
+            let (a, b) = match j {
+                Joint::Revolute(r) => (r.body_a, r.body_b),
+                Joint::Prismatic(p) => (p.body_a, p.body_b),
+            };
+            check_pair(&bodies, a, b)?;
+        }
+        Ok(World {
+            bodies,
+            joints,
+            gravity,
+            velocity_iterations,
+            position_iterations,
+            inv_dt0: 0.0,
+        })
+    }
+
+    /// The bodies, by index.
+    pub fn bodies(&self) -> &[Body] {
+        &self.bodies
+    }
+
     /// Becomes a copy of `other`, reusing this world's buffers (a derived
     /// `clone_from` would allocate).
     pub fn copy_from(&mut self, other: &World) {
@@ -500,5 +553,59 @@ impl World {
             b.force = Vec2::default();
         }
         self.inv_dt0 = 1.0 / h;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 1 m rod pinned at one end to a static body, released horizontal.
+    fn pendulum() -> World {
+        let ground = Body::new(Vec2::default(), 0.0, Vec2::default(), 0.0, 0.0);
+        // Rod along +x from the pin: centre of mass 0.5 m out, mass 1.
+        let rod = Body::new(Vec2::default(), 0.0, Vec2::new(0.5, 0.0), 1.0, 1.0 / 12.0);
+        let bodies = vec![ground, rod];
+        let joints = vec![Joint::revolute(&bodies, 0, 1, Vec2::default()).unwrap()];
+        World::new(bodies, joints, Vec2::new(0.0, -10.0), 8, 3).unwrap()
+    }
+
+    /// Kinetic plus potential energy of the rod.
+    fn energy(w: &World) -> f32 {
+        let r = &w.bodies[1];
+        0.5 * r.v.dot(r.v) + 0.5 / 12.0 * r.w * r.w + 10.0 * r.c.y
+    }
+
+    #[test]
+    fn the_pin_holds_and_the_pendulum_loses_energy() {
+        let mut w = pendulum();
+        let e0 = energy(&w);
+        let mut lowest = f32::INFINITY;
+        for _ in 0..400 {
+            w.step(0.05);
+            // The rod's frame origin stays at the pin within Box2D's slop.
+            let gap = w.bodies[1].origin();
+            assert!(gap.dot(gap).sqrt() < LINEAR_SLOP, "pin gap {gap:?}");
+            assert_eq!(w.bodies[0].c, Vec2::default(), "the static body moved");
+            lowest = lowest.min(w.bodies[1].c.y);
+        }
+        // It swings down (the centre reaches the bottom of its circle) and,
+        // with a velocity-level solver, loses energy.
+        assert!(lowest < -0.45, "lowest centre {lowest}");
+        assert!(energy(&w) < e0 - 0.1, "energy {e0} -> {}", energy(&w));
+    }
+
+    #[test]
+    fn bad_joints_are_errors() {
+        let w = pendulum();
+        assert!(Joint::revolute(&w.bodies, 0, 2, Vec2::default()).is_err());
+        assert!(Joint::revolute(&w.bodies, 1, 1, Vec2::default()).is_err());
+        let statics = [w.bodies[0], w.bodies[0]];
+        assert!(Joint::prismatic(&statics, 0, 1).is_err());
+        assert!(Joint::prismatic(&w.bodies, 0, 1).is_ok());
+        // A joint made for another world's bodies.
+        let three = [w.bodies[0], w.bodies[1], w.bodies[1]];
+        let joint = Joint::revolute(&three, 0, 2, Vec2::default()).unwrap();
+        assert!(World::new(w.bodies.clone(), vec![joint], Vec2::default(), 8, 3).is_err());
     }
 }

@@ -199,20 +199,16 @@ impl Box2dCartpole {
         );
         let track = Body::new(Vec2::new(0.0, -0.1), 0.0, Vec2::default(), 0.0, 0.0);
         let bodies = vec![cart, pole, track];
+        // Fixed, valid indices: cart and pole dynamic, the track static.
         let joints = vec![
-            Joint::revolute(&bodies, CART, POLE, Vec2::new(0.0, cart_h)),
-            Joint::prismatic(&bodies, TRACK, CART),
+            Joint::revolute(&bodies, CART, POLE, Vec2::new(0.0, cart_h))
+                .expect("cart and pole are distinct dynamic bodies"),
+            Joint::prismatic(&bodies, TRACK, CART).expect("track and cart are distinct bodies"),
         ];
         Box2dCartpole {
             built: bodies.clone(),
-            world: World {
-                bodies,
-                joints,
-                gravity: Vec2::new(0.0, -GRAVITY as f32),
-                velocity_iterations: 8,
-                position_iterations: 3,
-                inv_dt0: 0.0,
-            },
+            world: World::new(bodies, joints, Vec2::new(0.0, -GRAVITY as f32), 8, 3)
+                .expect("the joints join this world's bodies"),
         }
     }
 
