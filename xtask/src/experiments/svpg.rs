@@ -80,9 +80,9 @@ const SWINGUP: Task = Task {
 };
 /// The swing-up stepped by Box2D's own solver, rllab's reset included (the
 /// paper profile). Box2D's velocity-level joint solver loses the pole's energy
-/// where the reduced model keeps it, and only on it do this project's agents
-/// learn to balance at the paper's scale (docs/stein-svpg.md, "Box2D's solver
-/// against the reduced model").
+/// where the reduced model keeps it, and only on it have this project's agents
+/// balanced at the paper's scale, with the authors' released REINFORCE
+/// settings (docs/stein-svpg.md, "Box2D's solver against the reduced model").
 const SWINGUP_BOX2D: Task = Task {
     key: "swingup",
     env: "RllabCartpoleSwingupBox2d-v0",

@@ -37,10 +37,10 @@
 //! from `th = pi - 1`, `thd = 3`), where the equations above keep it.
 //! [`Box2dCartpole`] steps rllab's world with a port of Box2D 2.3's solver
 //! ([`super::box2d`]) and keeps rllab's reset; `tests/box2d_cartpole.rs`
-//! replays pybox2d's trajectories with it within 2e-5. The SVPG paper's
-//! swing-up results need it: on the reduced model this project's agents
-//! stall at a spinning policy, on Box2D's step they learn to balance
-//! (docs/stein-svpg.md).
+//! replays pybox2d's trajectories with it within 2e-5. On the reduced model
+//! this project's SVPG agents stall at a spinning policy; only on Box2D's
+//! step have some of them balanced, at the SVPG authors' released REINFORCE
+//! settings (docs/stein-svpg.md).
 //!
 //! # Constants and their sources (rllab's `cartpole.xml.mako` and Box2D)
 //!
@@ -159,8 +159,6 @@ const TRACK: usize = 2;
 #[derive(Debug, Clone, PartialEq)]
 pub struct Box2dCartpole {
     world: World,
-    /// The bodies as built (rllab's reset restores them).
-    built: Vec<Body>,
 }
 
 impl Default for Box2dCartpole {
@@ -175,12 +173,17 @@ impl Box2dCartpole {
     /// and the last step's `1 / dt` (warm starting's memory).
     pub const STATE_LEN: usize = 2 * 6 + 2 * 2 + 1;
 
-    /// A fresh world, as rllab's XML builds it.
-    pub fn new() -> Self {
-        // The XML's cart is 4/sqrt(12) x 3/sqrt(12) (area 1); pybox2d takes
-        // the half extents in double precision and stores them as f32.
-        let cart_w = (4.0 / 12f64.sqrt()) as f32;
-        let cart_h = (3.0 / 12f64.sqrt()) as f32;
+    /// The cart's width and height. The XML's cart is 4/sqrt(12) x
+    /// 3/sqrt(12) (area 1); pybox2d takes the extents in double precision and
+    /// stores them as f32.
+    fn cart_extent() -> (f32, f32) {
+        ((4.0 / 12f64.sqrt()) as f32, (3.0 / 12f64.sqrt()) as f32)
+    }
+
+    /// Cart, pole and track as rllab's XML builds them (and its reset
+    /// restores them), at rest.
+    fn built_bodies() -> [Body; 3] {
+        let (cart_w, cart_h) = Self::cart_extent();
         let cart_mass = cart_w * cart_h;
         let cart = Body::new(
             Vec2::new(0.0, (3.0 / 12f64.sqrt() / 2.0) as f32),
@@ -198,7 +201,13 @@ impl Box2dCartpole {
             pole_mass * (0.1 * 0.1 + 1.0) / 12.0,
         );
         let track = Body::new(Vec2::new(0.0, -0.1), 0.0, Vec2::default(), 0.0, 0.0);
-        let bodies = vec![cart, pole, track];
+        [cart, pole, track]
+    }
+
+    /// A fresh world, as rllab's XML builds it.
+    pub fn new() -> Self {
+        let bodies = Self::built_bodies().to_vec();
+        let (_, cart_h) = Self::cart_extent();
         // Fixed, valid indices: cart and pole dynamic, the track static.
         let joints = vec![
             Joint::revolute(&bodies, CART, POLE, Vec2::new(0.0, cart_h))
@@ -206,7 +215,6 @@ impl Box2dCartpole {
             Joint::prismatic(&bodies, TRACK, CART).expect("track and cart are distinct bodies"),
         ];
         Box2dCartpole {
-            built: bodies.clone(),
             world: World::new(bodies, joints, Vec2::new(0.0, -GRAVITY as f32), 8, 3)
                 .expect("the joints join this world's bodies"),
         }
@@ -217,7 +225,7 @@ impl Box2dCartpole {
     /// its frame origin (still at the built pivot, `x = 0`) to `th` with
     /// angular velocity `thd`. The joints keep their impulses.
     pub fn reset(&mut self, s: [f64; 4]) {
-        self.world.bodies.clone_from(&self.built);
+        self.world.bodies.copy_from_slice(&Self::built_bodies());
         let [x, xd, th, thd] = s.map(|v| v as f32);
         let cart = &mut self.world.bodies[CART];
         let cart_origin = cart.origin();
@@ -232,7 +240,6 @@ impl Box2dCartpole {
     /// Becomes a copy of `other` without allocating.
     pub fn copy_from(&mut self, other: &Box2dCartpole) {
         self.world.copy_from(&other.world);
-        self.built.clone_from(&other.built);
     }
 
     /// One step of 0.05 s with a horizontal force `force` (N, in the cart's
@@ -480,7 +487,6 @@ impl Env for Cartpole {
         let flags = (&mut self.ready, self.started);
         // The stepped world replaces the env's only once the step succeeded.
         let (world, next_world) = (&self.world, &mut self.next_world);
-        let mut stepped = false;
         let info = super::step_force_task(
             name,
             &mut self.state,
@@ -494,14 +500,13 @@ impl Env for Cartpole {
                     CartpoleDynamics::Box2d => {
                         next_world.copy_from(world);
                         next_world.step(f);
-                        stepped = true;
                         next_world.observe()
                     }
                 };
                 (next, reward(task, &next, f), is_done(task, &next))
             },
         )?;
-        if stepped {
+        if dynamics == CartpoleDynamics::Box2d {
             std::mem::swap(&mut self.world, &mut self.next_world);
         }
         Ok(info)
