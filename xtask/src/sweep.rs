@@ -144,6 +144,10 @@ struct CellFile<T> {
     call: usize,
     config: String,
     seed: u64,
+    /// The settings the cell was computed with, as the experiment describes
+    /// them ([`GridOptions::settings`]); absent when it gave none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    settings: Option<String>,
     value: T,
 }
 
@@ -185,6 +189,20 @@ pub struct SameAs {
     pub experiment: &'static str,
     pub call: usize,
     pub config: &'static str,
+}
+
+/// What [`RunCtx::over_grid_with`] takes beside the configs.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct GridOptions<'a> {
+    /// Configs whose cells compute what a cell of another experiment computes.
+    pub same: &'a [(&'a str, SameAs)],
+    /// Each config's settings as text, in the order of the configs (or empty:
+    /// none recorded). They are stored in the config's cells, and a stored cell
+    /// whose settings differ from these is stale: it is moved aside to
+    /// `<cell>.json.stale` and computed again, so that changing an experiment's
+    /// settings never reuses cells computed under the old ones. A cell stored
+    /// without settings (before they were recorded) is reused, with a warning.
+    pub settings: &'a [String],
 }
 
 /// The identity of a cell within a sweep.
@@ -327,6 +345,11 @@ fn cell_stem(call: usize, config: &str, seed: u64) -> String {
 /// Moves an unreadable file aside to `<name>.corrupt` (or `<name>.corrupt-2`,
 /// `-3`, ... if taken) and returns where it went.
 pub fn move_aside(path: &Path) -> Result<PathBuf> {
+    move_aside_as(path, "corrupt")
+}
+
+/// Moves a file aside to `<name>.<why>` (or `<name>.<why>-2`, ... if taken).
+fn move_aside_as(path: &Path, why: &str) -> Result<PathBuf> {
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().to_string())
@@ -334,9 +357,9 @@ pub fn move_aside(path: &Path) -> Result<PathBuf> {
     let mut k = 1;
     loop {
         let aside = path.with_file_name(if k == 1 {
-            format!("{name}.corrupt")
+            format!("{name}.{why}")
         } else {
-            format!("{name}.corrupt-{k}")
+            format!("{name}.{why}-{k}")
         });
         if !aside.exists() {
             std::fs::rename(path, &aside).map_err(XtaskError::io(path))?;
@@ -397,7 +420,8 @@ impl RunCtx {
         let keys: Vec<(String, u64)> = seeds.iter().map(|s| (String::new(), s)).collect();
         self.run_cells(
             keys,
-            &[],
+            GridOptions::default(),
+            &|_| None,
             |_, seed| seeded_rng(self.name, seed),
             |_, seed, rng| f(seed, rng),
         )
@@ -412,19 +436,22 @@ impl RunCtx {
         T: Serialize + DeserializeOwned + Send,
         F: Fn(&str, u64, &mut ChaCha8Rng) -> Result<T> + Sync,
     {
-        self.over_grid_sharing(configs, &[], f)
+        self.over_grid_with(configs, GridOptions::default(), f)
     }
 
-    /// [`RunCtx::over_grid`] where the cells of some configs compute what cells
-    /// of another experiment compute: `same` pairs a config with the other's
-    /// cell ([`SameAs`]). When that experiment runs in the same sweep, those
-    /// cells are taken from it (stored under this experiment's name too) instead
-    /// of being computed twice; otherwise they are computed here as usual. The
-    /// closure must return for such a config exactly what the other's does.
-    pub fn over_grid_sharing<T, F>(
+    /// [`RunCtx::over_grid`] with [`GridOptions`]: the configs' settings, kept
+    /// with their cells, and the configs whose cells compute what cells of
+    /// another experiment compute (`same` pairs a config with the other's cell,
+    /// [`SameAs`]). When that experiment runs in the same sweep, those cells are
+    /// taken from it (stored under this experiment's name too) instead of being
+    /// computed twice; otherwise they are computed here as usual. The closure
+    /// must return for such a config exactly what the other's does, and when
+    /// both record settings they must be the same text, or the cell is
+    /// computed here.
+    pub fn over_grid_with<T, F>(
         &self,
         configs: &[String],
-        same: &[(&str, SameAs)],
+        options: GridOptions<'_>,
         f: F,
     ) -> Result<Vec<Vec<T>>>
     where
@@ -443,8 +470,16 @@ impl RunCtx {
             .iter()
             .map(|e| e.name)
             .collect();
+        if !options.settings.is_empty() && options.settings.len() != configs.len() {
+            return Err(XtaskError::Sweep(format!(
+                "{}: {} settings for {} configs",
+                self.name,
+                options.settings.len(),
+                configs.len()
+            )));
+        }
         let pos = |n: &str| order.iter().position(|&m| m == n);
-        for (c, s) in same {
+        for (c, s) in options.same {
             let earlier =
                 matches!((pos(s.experiment), pos(self.name)), (Some(a), Some(b)) if a < b);
             if !configs.iter().any(|x| x == c) || !earlier {
@@ -461,9 +496,14 @@ impl RunCtx {
             .iter()
             .flat_map(|c| seeds.iter().map(move |s| (c.clone(), s)))
             .collect();
+        let settings_of = |config: &str| {
+            let i = configs.iter().position(|c| c == config)?;
+            options.settings.get(i).cloned()
+        };
         let flat = self.run_cells(
             keys,
-            same,
+            options,
+            &settings_of,
             |config, seed| seeded_rng(&format!("{}/{config}", self.name), seed),
             f,
         )?;
@@ -495,7 +535,8 @@ impl RunCtx {
     fn run_cells<T, R, F>(
         &self,
         keys: Vec<(String, u64)>,
-        same: &[(&str, SameAs)],
+        options: GridOptions<'_>,
+        settings_of: &(dyn Fn(&str) -> Option<String> + Sync),
         rng_of: R,
         f: F,
     ) -> Result<Vec<T>>
@@ -511,13 +552,36 @@ impl RunCtx {
         let may_wait = rayon::current_thread_index().is_none();
         let mut slots: Vec<Option<T>> = Vec::with_capacity(keys.len());
         let mut sources = Vec::with_capacity(keys.len());
+        let mut unrecorded = 0;
         for (i, (config, seed)) in keys.iter().enumerate() {
             let stem = cell_stem(call, config, *seed);
             let path = self.cell_path(call, config, *seed);
             if path.exists() {
                 let bytes = std::fs::read(&path).map_err(XtaskError::io(&path))?;
+                let settings = settings_of(config);
+                let settings = settings.as_deref();
                 match self.decode(&path, &bytes, (self.name, call, config, *seed)) {
-                    Ok(v) => {
+                    Ok((stored, _))
+                        if settings.is_some()
+                            && stored.is_some()
+                            && stored.as_deref() != settings =>
+                    {
+                        let aside = move_aside_as(&path, "stale")?;
+                        eprintln!(
+                            "warning: {}: computed with other settings than `{config}` has now; moved it to {}; {}",
+                            path.display(),
+                            aside.display(),
+                            if cells.policy.computes(self.name, call, i) {
+                                "the cell is computed again"
+                            } else {
+                                "the cell is not done"
+                            }
+                        );
+                    }
+                    Ok((stored, v)) => {
+                        if settings.is_some() && stored.is_none() {
+                            unrecorded += 1;
+                        }
                         slots.push(Some(v));
                         sources.push(Source::Stored);
                         cells.reused.fetch_add(1, Ordering::SeqCst);
@@ -540,7 +604,8 @@ impl RunCtx {
                 }
             }
             slots.push(None);
-            let borrow = same
+            let borrow = options
+                .same
                 .iter()
                 .find(|(c, _)| c == config)
                 .map(|(_, s)| *s)
@@ -550,6 +615,12 @@ impl RunCtx {
                 (true, Some(s)) => Source::Borrow(s),
                 (true, None) => Source::Compute,
             });
+        }
+        if unrecorded > 0 {
+            eprintln!(
+                "warning: {}: {unrecorded} stored cells of call {call} were written before cells kept their settings; they are reused as they are",
+                self.name
+            );
         }
         self.board.announce(
             self.name,
@@ -567,7 +638,7 @@ impl RunCtx {
             let mut rng = rng_of(config, *seed);
             let value = f(config, *seed, &mut rng)?;
             let stem = cell_stem(call, config, *seed);
-            let stored = self.store(call, config, *seed, value)?;
+            let stored = self.store(call, config, *seed, settings_of(config).as_deref(), value)?;
             let work = cells.work.join(&stem);
             if work.exists() {
                 std::fs::remove_dir_all(&work).map_err(XtaskError::io(&work))?;
@@ -604,7 +675,7 @@ impl RunCtx {
         for (i, src) in sources.iter().enumerate() {
             let Source::Borrow(s) = src else { continue };
             let (config, seed) = &keys[i];
-            match self.borrow(call, config, *seed, s)? {
+            match self.borrow(call, config, *seed, settings_of(config).as_deref(), s)? {
                 Some(v) => {
                     slots[i] = Some(v);
                     cells.shared.fetch_add(1, Ordering::SeqCst);
@@ -647,6 +718,7 @@ impl RunCtx {
         call: usize,
         config: &str,
         seed: u64,
+        settings: Option<&str>,
         value: T,
     ) -> Result<T> {
         let path = self.cell_path(call, config, seed);
@@ -656,22 +728,25 @@ impl RunCtx {
             call,
             config: config.to_string(),
             seed,
+            settings: settings.map(str::to_string),
             value,
         };
         let bytes = serde_json::to_vec_pretty(&file)?;
-        let stored = self.decode(&path, &bytes, (self.name, call, config, seed))?;
+        let (_, stored) = self.decode(&path, &bytes, (self.name, call, config, seed))?;
         write_atomic(&path, &bytes)?;
         Ok(stored)
     }
 
     /// Cell (`config`, `seed`) of call `call` taken from the experiment of `s`
     /// once it is stored there, or None when that experiment will not store it
-    /// in this run (or it cannot be read back).
+    /// in this run, it cannot be read back, or both record settings and they
+    /// differ.
     fn borrow<T: Serialize + DeserializeOwned>(
         &self,
         call: usize,
         config: &str,
         seed: u64,
+        settings: Option<&str>,
         s: &SameAs,
     ) -> Result<Option<T>> {
         let key: CellKey = (s.experiment, s.call, s.config.to_string(), seed);
@@ -686,21 +761,29 @@ impl RunCtx {
         let Ok(bytes) = std::fs::read(&path) else {
             return Ok(None);
         };
-        let Ok(value) = self.decode::<T>(&path, &bytes, (s.experiment, s.call, s.config, seed))
+        let Ok((theirs, value)) =
+            self.decode::<T>(&path, &bytes, (s.experiment, s.call, s.config, seed))
         else {
             return Ok(None);
         };
-        Ok(Some(self.store(call, config, seed, value)?))
+        if settings.is_some() && theirs.is_some() && theirs.as_deref() != settings {
+            eprintln!(
+                "warning: {}: `{config}` is declared the same as {}'s `{}`, but their settings differ; computing it here",
+                self.name, s.experiment, s.config
+            );
+            return Ok(None);
+        }
+        Ok(Some(self.store(call, config, seed, settings, value)?))
     }
 
     /// Parses a stored cell and checks that it is cell `(experiment, call,
-    /// config, seed)` of this profile.
+    /// config, seed)` of this profile; returns its settings and value.
     fn decode<T: DeserializeOwned>(
         &self,
         path: &Path,
         bytes: &[u8],
         (experiment, call, config, seed): (&str, usize, &str, u64),
-    ) -> Result<T> {
+    ) -> Result<(Option<String>, T)> {
         let cell: CellFile<T> = crate::cell_json::from_slice(bytes).map_err(|e| {
             XtaskError::Sweep(format!("{}: cannot read the cell ({e})", path.display()))
         })?;
@@ -721,7 +804,7 @@ impl RunCtx {
                 self.profile.name(),
             )));
         }
-        Ok(cell.value)
+        Ok((cell.settings, cell.value))
     }
 
     fn progress_message(&self) {

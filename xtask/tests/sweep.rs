@@ -567,3 +567,58 @@ fn shared_cells_are_computed_once_and_the_report_is_the_same() {
     assert_same_tree(&both, &merged);
     let _ = std::fs::remove_dir_all(&root);
 }
+
+#[test]
+fn cells_of_changed_settings_are_stale_and_recomputed() {
+    let root = scratch("stale");
+    let (whole, changed) = (root.join("whole"), root.join("changed"));
+    ok(&reproduce(1, &whole, &[]));
+    ok(&reproduce(1, &changed, &[]));
+    let cells = changed.join(NAME).join("cells");
+    let b0 = cells.join("c0-b-s0.json");
+    assert_eq!(json(&b0)["settings"], "rho = 0.9");
+
+    // Config b's rho changes: its three cells are moved aside and recomputed,
+    // a's are reused, and b's chains are not the old ones.
+    let mut c = xtask(1);
+    c.env("STEINRL_SELFTEST_RHO_B", "0.7")
+        .args(["reproduce", NAME, "--seeds", "3", "--resume", "--out"])
+        .arg(&changed);
+    let err = ok(&run(c));
+    assert!(err.contains("cells: 3 run, 3 reused"), "{err}");
+    let aside = cells.join("c0-b-s0.json.stale");
+    assert!(err.contains(&format!("warning: {}", b0.display())), "{err}");
+    assert!(err.contains(&aside.display().to_string()), "{err}");
+    assert_eq!(
+        json(&aside),
+        json(&whole.join(NAME).join("cells").join("c0-b-s0.json"))
+    );
+    assert_eq!(json(&b0)["settings"], "rho = 0.7");
+    assert_ne!(json(&b0)["value"], json(&aside)["value"]);
+
+    // Back to the old rho: b is recomputed again (the first stale copies kept)
+    // and the report is the uninterrupted one's.
+    let err = ok(&reproduce(1, &changed, &["--resume"]));
+    assert!(err.contains("cells: 3 run, 3 reused"), "{err}");
+    assert!(cells.join("c0-b-s0.json.stale-2").exists());
+    let mut t = tree(&changed);
+    t.retain(|k, _| !k.contains(".stale"));
+    let w = tree(&whole);
+    assert_eq!(t.keys().collect::<Vec<_>>(), w.keys().collect::<Vec<_>>());
+    for (k, v) in &w {
+        assert!(t[k] == *v, "{k} differs");
+    }
+
+    // A cell stored before cells kept their settings is reused, with a warning.
+    let a1 = cells.join("c0-a-s1.json");
+    let mut old = json(&a1);
+    old.as_object_mut().unwrap().remove("settings");
+    std::fs::write(&a1, serde_json::to_vec_pretty(&old).unwrap()).unwrap();
+    let err = ok(&reproduce(1, &changed, &["--resume"]));
+    assert!(err.contains("cells: 0 run, 6 reused"), "{err}");
+    assert!(
+        err.contains("1 stored cells of call 0 were written before cells kept their settings"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}

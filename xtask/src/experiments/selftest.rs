@@ -8,11 +8,14 @@
 //! can kill it part way, and saves a checkpoint (step, state, RNG position) into
 //! its `cell_dir` after every step. A rerun cell resumes from its checkpoint and
 //! says so on stderr; the chain it finishes is the one an uninterrupted cell draws.
+//! Config `b`'s `rho` (0.9) can be changed with `STEINRL_SELFTEST_RHO_B`; each
+//! config's `rho` is its cells' recorded settings, so that a test can change
+//! them and see the stale cells recomputed.
 
 use super::{Experiment, Metric, Outcome, Table};
 use crate::error::{Result, XtaskError};
 use crate::report::scatter;
-use crate::sweep::{seeded_rng, write_atomic, RunCtx, SameAs};
+use crate::sweep::{seeded_rng, write_atomic, GridOptions, RunCtx, SameAs};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
@@ -62,8 +65,19 @@ fn rho(config: &str) -> f64 {
     if config == "a" {
         0.5
     } else {
-        0.9
+        std::env::var("STEINRL_SELFTEST_RHO_B")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0.9)
     }
+}
+
+/// The recorded settings of each config's cells.
+fn settings(configs: &[String]) -> Vec<String> {
+    configs
+        .iter()
+        .map(|c| format!("rho = {}", rho(c)))
+        .collect()
 }
 
 fn chain(ctx: &RunCtx, config: &str, seed: u64, rng: &mut ChaCha8Rng) -> Result<Chain> {
@@ -105,7 +119,14 @@ fn selftest(ctx: &RunCtx) -> Result<Outcome> {
     let configs = vec!["a".to_string(), "b".to_string()];
     ctx.progress
         .set_length((configs.len() * ctx.seeds.len() * STEPS) as u64);
-    let grid = ctx.over_grid(&configs, |config, seed, rng| chain(ctx, config, seed, rng))?;
+    let settings = settings(&configs);
+    let options = GridOptions {
+        settings: &settings,
+        ..GridOptions::default()
+    };
+    let grid = ctx.over_grid_with(&configs, options, |config, seed, rng| {
+        chain(ctx, config, seed, rng)
+    })?;
     let mut out = Outcome {
         table: Table::new(&["config", "seed", "step", "x"]),
         ..Default::default()
@@ -160,13 +181,21 @@ fn share(ctx: &RunCtx) -> Result<Outcome> {
             config: "a",
         },
     )];
-    let grid = ctx.over_grid_sharing(&configs, &same, |config, seed, rng| {
-        if config == "a" {
-            chain(ctx, config, seed, &mut seeded_rng("selftest-sweep/a", seed))
-        } else {
-            chain(ctx, config, seed, rng)
-        }
-    })?;
+    let settings = settings(&configs);
+    let grid = ctx.over_grid_with(
+        &configs,
+        GridOptions {
+            same: &same,
+            settings: &settings,
+        },
+        |config, seed, rng| {
+            if config == "a" {
+                chain(ctx, config, seed, &mut seeded_rng("selftest-sweep/a", seed))
+            } else {
+                chain(ctx, config, seed, rng)
+            }
+        },
+    )?;
     let mut out = Outcome {
         table: Table::new(&["config", "seed", "x_final"]),
         ..Default::default()

@@ -10,11 +10,11 @@
 use super::{Experiment, Metric, Outcome, Table};
 use crate::error::{Result, XtaskError};
 use crate::report::{curve_panels, Curve};
-use crate::sweep::{RunCtx, SameAs};
+use crate::sweep::{GridOptions, RunCtx, SameAs};
 use serde::{Deserialize, Serialize};
 use stein_ops::Schedule;
-use stein_pg::{A2cParams, PolicyGradient, ReinforceParams};
-use stein_svpg::{Method, Svpg, SvpgParams};
+use stein_pg::{A2cParams, PolicyGradient, ReinforceParams, ValidA2cParams, ValidReinforceParams};
+use stein_svpg::{Method, Svpg, SvpgParams, ValidSvpgParams};
 
 /// The experiments of this family.
 pub fn experiments() -> Vec<Experiment> {
@@ -218,58 +218,104 @@ fn seed_mean_peak(cells: &[Cell]) -> (f64, f64) {
     peak(&mean)
 }
 
-/// One run of `method` with `est` on `task`, checkpointed into the cell's
-/// folder every few iterations.
-#[allow(clippy::too_many_arguments)]
-fn run_cell(
-    ctx: &RunCtx,
-    config: &str,
-    seed: u64,
+/// The estimator of a cell, validated.
+#[derive(Debug, Clone)]
+enum EstimatorSetup {
+    A2c(ValidA2cParams),
+    Reinforce(ValidReinforceParams),
+}
+
+/// Everything a cell's numbers depend on besides its seed. Its `Debug` text is
+/// stored with the cell ([`GridOptions::settings`]), so that a change of any of
+/// it makes `--resume` compute the cell again rather than reuse it.
+#[derive(Debug, Clone)]
+struct CellSetup {
     task: Task,
-    est: Estimator,
-    method: Method,
-    alpha: f64,
+    estimator: EstimatorSetup,
+    params: ValidSvpgParams,
     scale: Scale,
-) -> Result<Cell> {
-    let mut params = SvpgParams {
-        method,
-        num_particles: scale.agents,
-        num_envs: scale.envs_per_agent,
-        num_steps: task.horizon,
-        alpha: Schedule::Constant(alpha),
-        ..SvpgParams::default()
-    };
-    params.policy_adam.lr = scale.policy_lr;
-    let params = params.check().map_err(svpg_err)?;
-    let checkpoint = ctx.cell_dir(config, seed)?.join("svpg.safetensors");
-    match est {
-        Estimator::A2c => {
+}
+
+impl CellSetup {
+    fn new(task: Task, est: Estimator, method: Method, alpha: f64, scale: Scale) -> Result<Self> {
+        let mut params = SvpgParams {
+            method,
+            num_particles: scale.agents,
+            num_envs: scale.envs_per_agent,
+            num_steps: task.horizon,
+            alpha: Schedule::Constant(alpha),
+            ..SvpgParams::default()
+        };
+        params.policy_adam.lr = scale.policy_lr;
+        let estimator = match est {
             // The paper's critic-based variant: GAE with lambda = 1, gamma 0.99.
-            let a2c = A2cParams {
-                gamma: 0.99,
-                gae_lambda: 1.0,
-                normalize_advantage: true,
-                ..A2cParams::default()
-            };
-            train(
-                task,
-                &params,
-                a2c.check().map_err(pg_err)?,
-                seed,
-                scale,
-                &checkpoint,
-            )
-        }
-        Estimator::Reinforce => {
-            let reinforce = ReinforceParams::default().check().map_err(pg_err)?;
-            train(task, &params, reinforce, seed, scale, &checkpoint)
-        }
+            Estimator::A2c => EstimatorSetup::A2c(
+                A2cParams {
+                    gamma: 0.99,
+                    gae_lambda: 1.0,
+                    normalize_advantage: true,
+                    ..A2cParams::default()
+                }
+                .check()
+                .map_err(pg_err)?,
+            ),
+            Estimator::Reinforce => {
+                EstimatorSetup::Reinforce(ReinforceParams::default().check().map_err(pg_err)?)
+            }
+        };
+        Ok(CellSetup {
+            task,
+            estimator,
+            params: params.check().map_err(svpg_err)?,
+            scale,
+        })
     }
+
+    fn settings(&self) -> String {
+        format!("{self:?}")
+    }
+}
+
+/// One run of a cell's setup, checkpointed into the cell's folder every few
+/// iterations.
+fn run_cell(ctx: &RunCtx, config: &str, seed: u64, setup: &CellSetup) -> Result<Cell> {
+    let checkpoint = ctx.cell_dir(config, seed)?.join("svpg.safetensors");
+    let (task, params, scale) = (setup.task, &setup.params, setup.scale);
+    match &setup.estimator {
+        EstimatorSetup::A2c(a2c) => train(task, params, a2c.clone(), seed, scale, &checkpoint),
+        EstimatorSetup::Reinforce(r) => train(task, params, r.clone(), seed, scale, &checkpoint),
+    }
+}
+
+/// Every cell of `configs` (whose setups are `setups`, in order) over the
+/// sweep's seeds, each setup's settings stored with its cells.
+fn run_grid(
+    ctx: &RunCtx,
+    configs: &[String],
+    setups: &[CellSetup],
+    same: &[(&str, SameAs)],
+) -> Result<Vec<Vec<Cell>>> {
+    ctx.progress
+        .set_length((configs.len() * ctx.seeds.len()) as u64);
+    let settings: Vec<String> = setups.iter().map(CellSetup::settings).collect();
+    let options = GridOptions {
+        same,
+        settings: &settings,
+    };
+    ctx.over_grid_with(configs, options, |config, seed, _rng| {
+        let i = configs
+            .iter()
+            .position(|c| c == config)
+            .ok_or_else(|| XtaskError::Sweep(format!("unknown config `{config}`")))?;
+        let cell = run_cell(ctx, config, seed, &setups[i])?;
+        ctx.progress.inc(1);
+        Ok(cell)
+    })
 }
 
 fn train<E: PolicyGradient>(
     task: Task,
-    params: &stein_svpg::ValidSvpgParams,
+    params: &ValidSvpgParams,
     est: E,
     seed: u64,
     scale: Scale,
@@ -346,15 +392,11 @@ fn table1(ctx: &RunCtx) -> Result<Outcome> {
         .iter()
         .map(|(e, t, m)| format!("{}_{}_{}", e.key(), t.key, m.name()))
         .collect();
-    ctx.progress
-        .set_length((configs.len() * ctx.seeds.len()) as u64);
-    let cells = ctx.over_grid(&configs, |config, seed, _rng| {
-        let i = configs.iter().position(|c| c == config).unwrap_or(0);
-        let (est, task, method) = grid[i];
-        let cell = run_cell(ctx, config, seed, task, est, method, 10.0, scale)?;
-        ctx.progress.inc(1);
-        Ok(cell)
-    })?;
+    let setups = grid
+        .iter()
+        .map(|&(est, task, method)| CellSetup::new(task, est, method, 10.0, scale))
+        .collect::<Result<Vec<_>>>()?;
+    let cells = run_grid(ctx, &configs, &setups, &[])?;
 
     let mut out = Outcome::default();
     let mut table = Table::new(&[
@@ -528,8 +570,6 @@ fn alpha_sweep(ctx: &RunCtx) -> Result<Outcome> {
         ("independent", Method::Independent, 10.0),
     ];
     let configs: Vec<String> = grid.iter().map(|g| g.0.to_string()).collect();
-    ctx.progress
-        .set_length((configs.len() * ctx.seeds.len()) as u64);
     // alpha = 10 and Independent are svpg-table1's A2C swing-up cells of the same
     // seed: `run_cell` depends on the config name only for its scratch folder.
     // When both experiments run in one sweep they are computed once.
@@ -551,25 +591,13 @@ fn alpha_sweep(ctx: &RunCtx) -> Result<Outcome> {
             },
         ),
     ];
-    let cells = ctx.over_grid_sharing(&configs, &same, |config, seed, _rng| {
-        let (_, method, alpha) = grid
-            .iter()
-            .copied()
-            .find(|g| g.0 == config)
-            .unwrap_or(grid[0]);
-        let cell = run_cell(
-            ctx,
-            config,
-            seed,
-            swingup(ctx.profile),
-            Estimator::A2c,
-            method,
-            alpha,
-            scale,
-        )?;
-        ctx.progress.inc(1);
-        Ok(cell)
-    })?;
+    let setups = grid
+        .iter()
+        .map(|&(_, method, alpha)| {
+            CellSetup::new(swingup(ctx.profile), Estimator::A2c, method, alpha, scale)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let cells = run_grid(ctx, &configs, &setups, &same)?;
     let mut out = Outcome::default();
     let mut table = Table::new(&["config", "seed", "best_test"]);
     let mut best_curves = Vec::new();
@@ -645,15 +673,11 @@ fn easy(ctx: &RunCtx) -> Result<Outcome> {
         .iter()
         .map(|(t, _, m)| format!("{}_{}", t.key, m.name()))
         .collect();
-    ctx.progress
-        .set_length((configs.len() * ctx.seeds.len()) as u64);
-    let cells = ctx.over_grid(&configs, |config, seed, _rng| {
-        let i = configs.iter().position(|c| c == config).unwrap_or(0);
-        let (task, _, method) = grid[i];
-        let cell = run_cell(ctx, config, seed, task, Estimator::A2c, method, 10.0, scale)?;
-        ctx.progress.inc(1);
-        Ok(cell)
-    })?;
+    let setups = grid
+        .iter()
+        .map(|&(task, _, method)| CellSetup::new(task, Estimator::A2c, method, 10.0, scale))
+        .collect::<Result<Vec<_>>>()?;
+    let cells = run_grid(ctx, &configs, &setups, &[])?;
     let mut out = Outcome::default();
     let mut table = Table::new(&["config", "seed", "iterations_to_solve", "best_test"]);
     for (k, ((task, target, method), config)) in grid.iter().zip(&configs).enumerate() {
@@ -751,5 +775,34 @@ mod tests {
             table1_paper(Estimator::A2c, "dpend", Method::Joint),
             (-938.73, 46.0)
         );
+    }
+
+    #[test]
+    fn a_cells_settings_change_with_anything_it_runs() {
+        use crate::sweep::Profile;
+        let setup = |task, est, method, alpha| {
+            CellSetup::new(task, est, method, alpha, PAPER)
+                .unwrap()
+                .settings()
+        };
+        let base = setup(SWINGUP_BOX2D, Estimator::A2c, Method::Svpg, 10.0);
+        // svpg-alpha's alpha = 10 cell borrows svpg-table1's A2C SVPG swing-up
+        // cell, so the two must record the same settings.
+        assert_eq!(
+            base,
+            setup(swingup(Profile::Paper), Estimator::A2c, Method::Svpg, 10.0)
+        );
+        for other in [
+            setup(SWINGUP, Estimator::A2c, Method::Svpg, 10.0),
+            setup(SWINGUP_BOX2D, Estimator::Reinforce, Method::Svpg, 10.0),
+            setup(SWINGUP_BOX2D, Estimator::A2c, Method::Independent, 10.0),
+            setup(SWINGUP_BOX2D, Estimator::A2c, Method::Svpg, 100.0),
+            CellSetup::new(SWINGUP_BOX2D, Estimator::A2c, Method::Svpg, 10.0, QUICK)
+                .unwrap()
+                .settings(),
+        ] {
+            assert_ne!(base, other);
+        }
+        assert!(base.contains("RllabCartpoleSwingupBox2d-v0"), "{base}");
     }
 }
