@@ -1,0 +1,73 @@
+"""The rows of docs/stein-svpg.md's tables of svpg-table1 cells, read from the cells.
+
+`python3 table1_cells.py CELLS [OTHER_CELLS] [--task swingup]` reads every
+`c0-*-s*.json` cell in CELLS (for instance `docs/results/paper/svpg-table1/cells`)
+and prints, per configuration and seed, the best of the agents' deterministic
+test returns after training (the report's `*_best`), the best agent's training
+return at iterations 100, 200, ..., and, when OTHER_CELLS is given, the same
+cell's best test return there (for instance the reduced-model cells under
+`docs/results/probes/table1-swingup-reduced-model/cells`). Then the mean over
+the seeds found, per configuration, in both folders.
+"""
+import json
+import pathlib
+import re
+import sys
+
+ORDER = [f"{e}_{t}_{m}" for e in ("a2c", "reinforce") for t in ("swingup", "dpend")
+         for m in ("joint", "independent", "svpg")]
+
+
+def load(folder):
+    cells = {}
+    for p in sorted(pathlib.Path(folder).glob("c0-*-s*.json")):
+        m = re.fullmatch(r"c0-(.+)-s(\d+)\.json", p.name)
+        if not m:
+            continue
+        value = json.loads(p.read_text())["value"]
+        cells[(m.group(1), int(m.group(2)))] = value
+    return cells
+
+
+def every_100(best):
+    step = 100 if len(best) >= 1000 else max(1, len(best) // 10)
+    points = [best[i - 1] for i in range(step, len(best) + 1, step)]
+    return ", ".join("-" if v is None else f"{v:.0f}" for v in points)
+
+
+def main():
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    task = sys.argv[sys.argv.index("--task") + 1] if "--task" in sys.argv else None
+    if task:
+        args = [a for a in args if a != task]
+    if not args:
+        sys.exit(__doc__)
+    cells = load(args[0])
+    other = load(args[1]) if len(args) > 1 else {}
+    configs = [c for c in ORDER if (task is None or f"_{task}_" in c)
+               and any(k[0] == c for k in cells)]
+    header = "| cell | best test | best agent's training return every 100 iterations |"
+    print(header + (" in OTHER_CELLS, best test |" if other else ""))
+    print("|---|---|---|" + ("---|" if other else ""))
+    for c in configs:
+        for seed in sorted(s for (k, s) in cells if k == c):
+            v = cells[(c, seed)]
+            row = f"| {c}, seed {seed} | {max(v['test']):.1f} | {every_100(v['best'])} |"
+            if other:
+                o = other.get((c, seed))
+                row += f" {max(o['test']):.1f} |" if o else " - |"
+            print(row)
+    print()
+    for c in configs:
+        seeds = sorted(s for (k, s) in cells if k == c)
+        mean = sum(max(cells[(c, s)]["test"]) for s in seeds) / len(seeds)
+        line = f"{c}: mean best test {mean:.1f} over seeds {seeds}"
+        both = [s for s in seeds if (c, s) in other]
+        if both:
+            m2 = sum(max(other[(c, s)]["test"]) for s in both) / len(both)
+            line += f"; OTHER_CELLS, seeds {both}: {m2:.1f}"
+        print(line)
+
+
+if __name__ == "__main__":
+    main()
