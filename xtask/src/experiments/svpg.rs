@@ -13,8 +13,10 @@ use crate::report::{curve_panels, Curve};
 use crate::sweep::{GridOptions, RunCtx, SameAs};
 use serde::{Deserialize, Serialize};
 use stein_ops::Schedule;
-use stein_pg::{A2cParams, PolicyGradient, ReinforceParams, ValidA2cParams, ValidReinforceParams};
-use stein_svpg::{Method, Svpg, SvpgParams, ValidSvpgParams};
+use stein_pg::{
+    A2cParams, PolicyGradient, ReinforceParams, ValidA2cParams, ValidReinforceParams, WeightInit,
+};
+use stein_svpg::{Method, Sampling, Svpg, SvpgParams, ValidSvpgParams};
 
 /// The experiments of this family.
 pub fn experiments() -> Vec<Experiment> {
@@ -30,6 +32,12 @@ pub fn experiments() -> Vec<Experiment> {
             description: "SVPG-A2C on cartpole swing-up with alpha in {1, 10, 100} beside Independent",
             paper: "Liu et al. 2017, Fig. 4: alpha = 10 best, alpha = 100 over-repels, small alpha behaves like independent agents",
             run: alpha_sweep,
+        },
+        Experiment {
+            name: "svpg-released",
+            description: "REINFORCE as the SVPG authors' released code runs it x {cartpole swing-up, double pendulum} x {Joint, Independent, SVPG}: best agent's test return",
+            paper: "Liu et al. 2017, Table 1's REINFORCE row; the authors' plotting notebook (largelymfs/svpg_REINFORCE) logs SVPG 405.17 and Independent 234.30 on swing-up, -341.07 and -910.60 on the double pendulum",
+            run: released,
         },
         Experiment {
             name: "svpg-easy",
@@ -51,8 +59,13 @@ fn pg_err(e: stein_pg::PgError) -> XtaskError {
 /// The policy-gradient estimator under the Stein update.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Estimator {
+    /// The paper's critic-based variant: GAE with lambda = 1, gamma 0.99.
     A2c,
+    /// stein-pg's REINFORCE: discounted returns minus a critic's value.
     Reinforce,
+    /// The SVPG authors' released REINFORCE: no critic, the discounted
+    /// returns standardised over the batch (rllab's `center_adv`).
+    ReinforceReturns,
 }
 
 impl Estimator {
@@ -60,8 +73,26 @@ impl Estimator {
         match self {
             Estimator::A2c => "a2c",
             Estimator::Reinforce => "reinforce",
+            Estimator::ReinforceReturns => "reinforce_returns",
         }
     }
+}
+
+/// The settings of a run beyond its scale and estimator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Recipe {
+    /// The paper's, as this project reads section 5: `SvpgParams::default()`
+    /// (`grad J` at the trajectory return's scale), orthogonal initialisation
+    /// with the actor's output gain 0.01, and fresh 500-step episodes from
+    /// each env copy.
+    Paper,
+    /// The SVPG authors' released code's (`largelymfs/svpg_REINFORCE`:
+    /// `run_exp.py`, `vpg_multi_stein.py`, rllab's `GaussianMLPPolicy` and
+    /// batch sampler; docs/stein-svpg.md): `SvpgParams::code()` (`grad J`
+    /// per sample, bandwidth scale 0.5), rllab's Glorot-uniform initialisation
+    /// at output gain 1, and rllab's sampler, whole paths from twice the
+    /// copies until `envs_per_agent x horizon` samples are drawn.
+    Released,
 }
 
 /// A task: its key in metric names, the registered env, its horizon.
@@ -237,18 +268,36 @@ struct CellSetup {
 }
 
 impl CellSetup {
-    fn new(task: Task, est: Estimator, method: Method, alpha: f64, scale: Scale) -> Result<Self> {
+    fn new(
+        task: Task,
+        est: Estimator,
+        method: Method,
+        alpha: f64,
+        scale: Scale,
+        recipe: Recipe,
+    ) -> Result<Self> {
+        let base = match recipe {
+            Recipe::Paper => SvpgParams::default(),
+            Recipe::Released => SvpgParams::code(),
+        };
         let mut params = SvpgParams {
             method,
             num_particles: scale.agents,
             num_envs: scale.envs_per_agent,
             num_steps: task.horizon,
             alpha: Schedule::Constant(alpha),
-            ..SvpgParams::default()
+            ..base
         };
         params.policy_adam.lr = scale.policy_lr;
+        if recipe == Recipe::Released {
+            params.agent.weight_init = WeightInit::GlorotUniform;
+            params.agent.actor_output_gain = 1.0;
+            params.num_envs = 2 * scale.envs_per_agent;
+            params.sampling = Sampling::WholePaths {
+                min_samples: scale.envs_per_agent * task.horizon,
+            };
+        }
         let estimator = match est {
-            // The paper's critic-based variant: GAE with lambda = 1, gamma 0.99.
             Estimator::A2c => EstimatorSetup::A2c(
                 A2cParams {
                     gamma: 0.99,
@@ -259,9 +308,14 @@ impl CellSetup {
                 .check()
                 .map_err(pg_err)?,
             ),
-            Estimator::Reinforce => {
-                EstimatorSetup::Reinforce(ReinforceParams::default().check().map_err(pg_err)?)
-            }
+            Estimator::Reinforce | Estimator::ReinforceReturns => EstimatorSetup::Reinforce(
+                ReinforceParams {
+                    baseline: est == Estimator::Reinforce,
+                    ..ReinforceParams::default()
+                }
+                .check()
+                .map_err(pg_err)?,
+            ),
         };
         Ok(CellSetup {
             task,
@@ -360,7 +414,8 @@ fn curves(cells: &[Cell], label: &str) -> (Curve, Curve) {
 
 const METHODS: [Method; 3] = [Method::Joint, Method::Independent, Method::Svpg];
 
-/// Table 1's published best test returns and iterations to 95%.
+/// Table 1's published best test returns and iterations to 95% (its REINFORCE
+/// row for both REINFORCE estimators).
 fn table1_paper(est: Estimator, task: &str, method: Method) -> (f64, f64) {
     match (est, task, method) {
         (Estimator::A2c, "swingup", Method::Joint) => (308.71, 189.0),
@@ -369,150 +424,228 @@ fn table1_paper(est: Estimator, task: &str, method: Method) -> (f64, f64) {
         (Estimator::A2c, _, Method::Joint) => (-938.73, 46.0),
         (Estimator::A2c, _, Method::Independent) => (-256.64, 638.0),
         (Estimator::A2c, _, Method::Svpg) => (-244.85, 199.0),
-        (Estimator::Reinforce, "swingup", Method::Joint) => (232.96, 253.0),
-        (Estimator::Reinforce, "swingup", Method::Independent) => (391.46, 594.0),
-        (Estimator::Reinforce, "swingup", Method::Svpg) => (426.69, 238.0),
-        (Estimator::Reinforce, _, Method::Joint) => (-892.31, 446.0),
-        (Estimator::Reinforce, _, Method::Independent) => (-797.45, 443.0),
-        (Estimator::Reinforce, _, Method::Svpg) => (-319.66, 327.0),
+        (Estimator::Reinforce | Estimator::ReinforceReturns, "swingup", Method::Joint) => {
+            (232.96, 253.0)
+        }
+        (Estimator::Reinforce | Estimator::ReinforceReturns, "swingup", Method::Independent) => {
+            (391.46, 594.0)
+        }
+        (Estimator::Reinforce | Estimator::ReinforceReturns, "swingup", Method::Svpg) => {
+            (426.69, 238.0)
+        }
+        (Estimator::Reinforce | Estimator::ReinforceReturns, _, Method::Joint) => (-892.31, 446.0),
+        (Estimator::Reinforce | Estimator::ReinforceReturns, _, Method::Independent) => {
+            (-797.45, 443.0)
+        }
+        (Estimator::Reinforce | Estimator::ReinforceReturns, _, Method::Svpg) => (-319.66, 327.0),
     }
 }
 
-fn table1(ctx: &RunCtx) -> Result<Outcome> {
-    let scale = ctx.profile.pick(QUICK, PAPER);
-    let mut grid = Vec::new();
-    for est in [Estimator::A2c, Estimator::Reinforce] {
-        for task in [swingup(ctx.profile), DPEND] {
-            for method in METHODS {
-                grid.push((est, task, method));
+/// An (estimator, task, method) grid, its config names
+/// (`{estimator}_{task}_{method}`) and cells run with `recipe` at `scale`.
+struct MethodGrid {
+    grid: Vec<(Estimator, Task, Method)>,
+    configs: Vec<String>,
+    cells: Vec<Vec<Cell>>,
+}
+
+impl MethodGrid {
+    fn run(
+        ctx: &RunCtx,
+        estimators: &[Estimator],
+        tasks: &[Task],
+        scale: Scale,
+        recipe: Recipe,
+    ) -> Result<Self> {
+        let mut grid = Vec::new();
+        for &est in estimators {
+            for &task in tasks {
+                for method in METHODS {
+                    grid.push((est, task, method));
+                }
             }
         }
-    }
-    let configs: Vec<String> = grid
-        .iter()
-        .map(|(e, t, m)| format!("{}_{}_{}", e.key(), t.key, m.name()))
-        .collect();
-    let setups = grid
-        .iter()
-        .map(|&(est, task, method)| CellSetup::new(task, est, method, 10.0, scale))
-        .collect::<Result<Vec<_>>>()?;
-    let cells = run_grid(ctx, &configs, &setups, &[])?;
-
-    let mut out = Outcome::default();
-    let mut table = Table::new(&[
-        "config",
-        "seed",
-        "best_test",
-        "mean_test",
-        "iterations_to_95",
-    ]);
-    let mut best_by_config = Vec::new();
-    let mut panels_best = Vec::new();
-    let mut panels_mean = Vec::new();
-    for (k, ((est, task, method), config)) in grid.iter().zip(&configs).enumerate() {
-        let runs = &cells[k];
-        let best: Vec<f64> = runs.iter().map(Cell::best_test).collect();
-        let iters: Vec<f64> = runs.iter().map(Cell::iterations_to_95).collect();
-        for (seed, (c, (b, it))) in ctx
-            .seeds
+        let configs: Vec<String> = grid
             .iter()
-            .zip(runs.iter().zip(best.iter().zip(&iters)))
-        {
-            let mean_test = c.test.iter().sum::<f64>() / c.test.len().max(1) as f64;
-            table.push(vec![k as f64, seed as f64, *b, mean_test, *it]);
-        }
-        let (paper_best, paper_iters) = table1_paper(*est, task.key, *method);
-        out.metrics.push(
-            Metric::over_seeds(
-                &format!("{config}_best"),
-                &best,
-                &format!(
-                    "{} {} on {}: the best agent's mean deterministic test return after training, mean over seeds",
-                    method.name(),
-                    est.key(),
-                    task.env
-                ),
-            )
-            .paper(paper_best),
-        );
-        let finite_iters: Vec<f64> = iters.iter().copied().filter(|v| v.is_finite()).collect();
-        out.metrics.push(
-            Metric::over_seeds(
-                &format!("{config}_iters95"),
-                &finite_iters,
-                "iterations until the best agent's training return is within 5% of its maximum, mean over seeds (the paper counts to its 1000-iteration maximum)",
-            )
-            .paper(paper_iters),
-        );
-        let (curve_peak, curve_peak_iteration) = seed_mean_peak(runs);
-        out.metrics.push(
-            Metric::new(
-                &format!("{config}_curve_peak"),
-                curve_peak,
-                "the SVPG authors' reading (their plotting notebook): the best agent's training return averaged over seeds at each iteration, maximum over iterations",
-            )
-            .paper(paper_best),
-        );
-        out.metrics.push(
-            Metric::new(
-                &format!("{config}_curve_peak_iteration"),
-                curve_peak_iteration,
-                "the first iteration at which that seed-mean curve is within 5% of its maximum",
-            )
-            .paper(paper_iters),
-        );
-        best_by_config.push(best);
-        let title = format!("{} {}", est.key(), task.key);
-        let (b, m) = curves(runs, method.name());
-        match panels_best
-            .iter_mut()
-            .find(|(t, _): &&mut (String, Vec<Curve>)| *t == title)
-        {
-            Some((_, v)) => v.push(b),
-            None => panels_best.push((title.clone(), vec![b])),
-        }
-        match panels_mean
-            .iter_mut()
-            .find(|(t, _): &&mut (String, Vec<Curve>)| *t == title)
-        {
-            Some((_, v)) => v.push(m),
-            None => panels_mean.push((title, vec![m])),
-        }
+            .map(|(e, t, m)| format!("{}_{}_{}", e.key(), t.key, m.name()))
+            .collect();
+        let setups = grid
+            .iter()
+            .map(|&(est, task, method)| CellSetup::new(task, est, method, 10.0, scale, recipe))
+            .collect::<Result<Vec<_>>>()?;
+        let cells = run_grid(ctx, &configs, &setups, &[])?;
+        Ok(MethodGrid {
+            grid,
+            configs,
+            cells,
+        })
     }
-    // Table 1's ordering, SVPG >= Independent >= Joint, per estimator and
-    // task: thresholds on swing-up (issues 5 and 14), reported on the double
-    // pendulum.
-    for est in [Estimator::A2c, Estimator::Reinforce] {
-        for task in [swingup(ctx.profile), DPEND] {
-            let find = |m: Method| {
-                grid.iter()
-                    .position(|(e, t, mm)| *e == est && t.key == task.key && *mm == m)
-                    .map(|i| finite_mean(&best_by_config[i]))
-                    .unwrap_or(f64::NAN)
+
+    /// The mean over seeds of the best test return of `est` x `task` x `method`.
+    fn mean_best(&self, est: Estimator, task: Task, method: Method) -> f64 {
+        self.grid
+            .iter()
+            .position(|&(e, t, m)| e == est && t.key == task.key && m == method)
+            .map(|i| {
+                finite_mean(
+                    &self.cells[i]
+                        .iter()
+                        .map(Cell::best_test)
+                        .collect::<Vec<_>>(),
+                )
+            })
+            .unwrap_or(f64::NAN)
+    }
+
+    /// Per config: the best test return, iterations to 95%, and the authors'
+    /// seed-mean curve peak and its iteration (beside `paper`'s best and
+    /// iterations, where it has them); the per-seed table; the curves of the
+    /// best and the mean agent, one panel per estimator and task.
+    fn report(
+        &self,
+        ctx: &RunCtx,
+        paper: impl Fn(Estimator, &str, Method) -> Option<(f64, f64)>,
+        out: &mut Outcome,
+    ) -> Result<()> {
+        let mut table = Table::new(&[
+            "config",
+            "seed",
+            "best_test",
+            "mean_test",
+            "iterations_to_95",
+        ]);
+        let mut panels_best: Vec<(String, Vec<Curve>)> = Vec::new();
+        let mut panels_mean: Vec<(String, Vec<Curve>)> = Vec::new();
+        for (k, ((est, task, method), config)) in self.grid.iter().zip(&self.configs).enumerate() {
+            let runs = &self.cells[k];
+            let best: Vec<f64> = runs.iter().map(Cell::best_test).collect();
+            let iters: Vec<f64> = runs.iter().map(Cell::iterations_to_95).collect();
+            for (seed, (c, (b, it))) in ctx
+                .seeds
+                .iter()
+                .zip(runs.iter().zip(best.iter().zip(&iters)))
+            {
+                let mean_test = c.test.iter().sum::<f64>() / c.test.len().max(1) as f64;
+                table.push(vec![k as f64, seed as f64, *b, mean_test, *it]);
+            }
+            let published = paper(*est, task.key, *method);
+            let with_paper = |m: Metric, v: Option<f64>| match v {
+                Some(v) => m.paper(v),
+                None => m,
             };
-            let (svpg, independent, joint) = (
-                find(Method::Svpg),
-                find(Method::Independent),
-                find(Method::Joint),
-            );
-            let swingup = task.key == SWINGUP.key;
-            let above_independent = Metric::new(
+            out.metrics.push(with_paper(
+                Metric::over_seeds(
+                    &format!("{config}_best"),
+                    &best,
+                    &format!(
+                        "{} {} on {}: the best agent's mean deterministic test return after training, mean over seeds",
+                        method.name(),
+                        est.key(),
+                        task.env
+                    ),
+                ),
+                published.map(|p| p.0),
+            ));
+            let finite_iters: Vec<f64> = iters.iter().copied().filter(|v| v.is_finite()).collect();
+            out.metrics.push(with_paper(
+                Metric::over_seeds(
+                    &format!("{config}_iters95"),
+                    &finite_iters,
+                    "iterations until the best agent's training return is within 5% of its maximum, mean over seeds (the paper counts to its 1000-iteration maximum)",
+                ),
+                published.map(|p| p.1),
+            ));
+            let (curve_peak, curve_peak_iteration) = seed_mean_peak(runs);
+            out.metrics.push(with_paper(
+                Metric::new(
+                    &format!("{config}_curve_peak"),
+                    curve_peak,
+                    "the SVPG authors' reading (their plotting notebook): the best agent's training return averaged over seeds at each iteration, maximum over iterations",
+                ),
+                published.map(|p| p.0),
+            ));
+            out.metrics.push(with_paper(
+                Metric::new(
+                    &format!("{config}_curve_peak_iteration"),
+                    curve_peak_iteration,
+                    "the first iteration at which that seed-mean curve is within 5% of its maximum",
+                ),
+                published.map(|p| p.1),
+            ));
+            let title = format!("{} {}", est.key(), task.key);
+            let (b, m) = curves(runs, method.name());
+            for (panels, curve) in [(&mut panels_best, b), (&mut panels_mean, m)] {
+                match panels.iter_mut().find(|(t, _)| *t == title) {
+                    Some((_, v)) => v.push(curve),
+                    None => panels.push((title.clone(), vec![curve])),
+                }
+            }
+        }
+        curve_panels(
+            &ctx.path("curves_best.png"),
+            &panels_best,
+            "iteration",
+            "best agent's return",
+        )?;
+        curve_panels(
+            &ctx.path("curves_mean.png"),
+            &panels_mean,
+            "iteration",
+            "mean agent's return",
+        )?;
+        out.files.push("curves_best.png".into());
+        out.files.push("curves_mean.png".into());
+        out.table = table;
+        out.config(
+            "configs",
+            serde_json::Value::from(self.configs.iter().map(|c| c.as_str()).collect::<Vec<_>>()),
+        );
+        Ok(())
+    }
+
+    /// Table 1's ordering as two differences of mean best test returns,
+    /// SVPG - Independent and Independent - Joint.
+    fn ordering(&self, est: Estimator, task: Task) -> (Metric, Metric) {
+        let (svpg, independent, joint) = (
+            self.mean_best(est, task, Method::Svpg),
+            self.mean_best(est, task, Method::Independent),
+            self.mean_best(est, task, Method::Joint),
+        );
+        (
+            Metric::new(
                 &format!("{}_{}_svpg_minus_independent", est.key(), task.key),
                 svpg - independent,
                 &format!(
                     "SVPG's best test return minus Independent's on {} (means over seeds)",
                     task.env
                 ),
-            );
-            let above_joint = Metric::new(
+            ),
+            Metric::new(
                 &format!("{}_{}_independent_minus_joint", est.key(), task.key),
                 independent - joint,
                 &format!(
                     "Independent's best test return minus Joint's on {} (means over seeds)",
                     task.env
                 ),
-            );
-            if swingup {
+            ),
+        )
+    }
+}
+
+fn table1(ctx: &RunCtx) -> Result<Outcome> {
+    let scale = ctx.profile.pick(QUICK, PAPER);
+    let estimators = [Estimator::A2c, Estimator::Reinforce];
+    let tasks = [swingup(ctx.profile), DPEND];
+    let grid = MethodGrid::run(ctx, &estimators, &tasks, scale, Recipe::Paper)?;
+    let mut out = Outcome::default();
+    grid.report(ctx, |e, t, m| Some(table1_paper(e, t, m)), &mut out)?;
+    // Table 1's ordering, SVPG >= Independent >= Joint, per estimator and
+    // task: thresholds on swing-up (issues 5 and 14), reported on the double
+    // pendulum.
+    for est in estimators {
+        for task in tasks {
+            let (above_independent, above_joint) = grid.ordering(est, task);
+            if task.key == SWINGUP.key {
                 out.metrics.push(above_independent.at_least(0.0, "issue 5"));
                 out.metrics.push(above_joint.at_least(0.0, "issue 14"));
             } else {
@@ -521,27 +654,8 @@ fn table1(ctx: &RunCtx) -> Result<Outcome> {
             }
         }
     }
-    curve_panels(
-        &ctx.path("curves_best.png"),
-        &panels_best,
-        "iteration",
-        "best agent's return",
-    )?;
-    curve_panels(
-        &ctx.path("curves_mean.png"),
-        &panels_mean,
-        "iteration",
-        "mean agent's return",
-    )?;
-    out.files.push("curves_best.png".into());
-    out.files.push("curves_mean.png".into());
-    out.table = table;
     scale.config(&mut out);
     out.config("alpha", 10.0);
-    out.config(
-        "configs",
-        serde_json::Value::from(configs.iter().map(|c| c.as_str()).collect::<Vec<_>>()),
-    );
     out.notes.push(format!(
         "metrics.csv's `config` column indexes summary.json's `config.configs`. Curves: the mean over seeds \
          with a min-max band. The {} profile runs {} agents x {} samples per agent x {} iterations \
@@ -557,6 +671,62 @@ fn table1(ctx: &RunCtx) -> Result<Outcome> {
          here as iterations of the paper's 1000."
             .into(),
     );
+    Ok(out)
+}
+
+/// The released code's scale: 16 agents x 5,000 samples (`run_exp.py`'s
+/// `batch_size`; the paper says 5,000 gives results similar to its 10,000),
+/// Adam 5e-3, 1000 iterations.
+const RELEASED: Scale = Scale {
+    agents: 16,
+    envs_per_agent: 10,
+    iterations: 1000,
+    test_episodes: 10,
+    policy_lr: 5e-3,
+};
+
+/// A smoke-test scale of the released code's run: 4 agents x 1,000 samples x
+/// 20 iterations. Balancing takes hundreds of iterations there, so its
+/// returns say nothing about Table 1.
+const RELEASED_QUICK: Scale = Scale {
+    agents: 4,
+    envs_per_agent: 2,
+    iterations: 20,
+    test_episodes: 2,
+    policy_lr: 5e-3,
+};
+
+/// svpg-released: Table 1's REINFORCE half with every setting of the authors'
+/// released code ([`Recipe::Released`], [`Estimator::ReinforceReturns`],
+/// [`RELEASED`]) instead of the paper's description of them; the ordering
+/// SVPG >= Independent >= Joint is reported, not a threshold.
+fn released(ctx: &RunCtx) -> Result<Outcome> {
+    let scale = ctx.profile.pick(RELEASED_QUICK, RELEASED);
+    // The released code runs rllab's Box2D cart-pole, in both profiles.
+    let tasks = [SWINGUP_BOX2D, DPEND];
+    let estimators = [Estimator::ReinforceReturns];
+    let grid = MethodGrid::run(ctx, &estimators, &tasks, scale, Recipe::Released)?;
+    let mut out = Outcome::default();
+    grid.report(ctx, |e, t, m| Some(table1_paper(e, t, m)), &mut out)?;
+    for task in tasks {
+        let (above_independent, above_joint) = grid.ordering(Estimator::ReinforceReturns, task);
+        out.metrics.push(above_independent);
+        out.metrics.push(above_joint);
+    }
+    scale.config(&mut out);
+    out.config("alpha", 10.0);
+    out.notes.push(format!(
+        "The released code's settings: REINFORCE without a critic (discounted returns standardised over the \
+         batch), Adam {}, grad J per sample with the median-heuristic bandwidth at scale 0.5, Glorot-uniform \
+         initialisation at output gain 1, rllab's whole-path sampler at {} samples per agent, {} agents x {} \
+         iterations. The paper figures are Table 1's REINFORCE row; the authors' notebook logs the seed-mean \
+         curve peak (`_curve_peak`) of its own runs of this code at 405.17 (SVPG) and 234.30 (Independent) on \
+         swing-up and -341.07 and -910.60 on the double pendulum. docs/stein-svpg.md compares it with svpg-table1.",
+        scale.policy_lr,
+        scale.envs_per_agent * 500,
+        scale.agents,
+        scale.iterations
+    ));
     Ok(out)
 }
 
@@ -594,7 +764,14 @@ fn alpha_sweep(ctx: &RunCtx) -> Result<Outcome> {
     let setups = grid
         .iter()
         .map(|&(_, method, alpha)| {
-            CellSetup::new(swingup(ctx.profile), Estimator::A2c, method, alpha, scale)
+            CellSetup::new(
+                swingup(ctx.profile),
+                Estimator::A2c,
+                method,
+                alpha,
+                scale,
+                Recipe::Paper,
+            )
         })
         .collect::<Result<Vec<_>>>()?;
     let cells = run_grid(ctx, &configs, &setups, &same)?;
@@ -675,7 +852,9 @@ fn easy(ctx: &RunCtx) -> Result<Outcome> {
         .collect();
     let setups = grid
         .iter()
-        .map(|&(task, _, method)| CellSetup::new(task, Estimator::A2c, method, 10.0, scale))
+        .map(|&(task, _, method)| {
+            CellSetup::new(task, Estimator::A2c, method, 10.0, scale, Recipe::Paper)
+        })
         .collect::<Result<Vec<_>>>()?;
     let cells = run_grid(ctx, &configs, &setups, &[])?;
     let mut out = Outcome::default();
@@ -781,7 +960,7 @@ mod tests {
     fn a_cells_settings_change_with_anything_it_runs() {
         use crate::sweep::Profile;
         let setup = |task, est, method, alpha| {
-            CellSetup::new(task, est, method, alpha, PAPER)
+            CellSetup::new(task, est, method, alpha, PAPER, Recipe::Paper)
                 .unwrap()
                 .settings()
         };
@@ -797,12 +976,67 @@ mod tests {
             setup(SWINGUP_BOX2D, Estimator::Reinforce, Method::Svpg, 10.0),
             setup(SWINGUP_BOX2D, Estimator::A2c, Method::Independent, 10.0),
             setup(SWINGUP_BOX2D, Estimator::A2c, Method::Svpg, 100.0),
-            CellSetup::new(SWINGUP_BOX2D, Estimator::A2c, Method::Svpg, 10.0, QUICK)
-                .unwrap()
-                .settings(),
+            CellSetup::new(
+                SWINGUP_BOX2D,
+                Estimator::A2c,
+                Method::Svpg,
+                10.0,
+                QUICK,
+                Recipe::Paper,
+            )
+            .unwrap()
+            .settings(),
         ] {
             assert_ne!(base, other);
         }
         assert!(base.contains("RllabCartpoleSwingupBox2d-v0"), "{base}");
+    }
+
+    #[test]
+    fn the_released_recipe_is_the_released_codes_settings() {
+        let setup = CellSetup::new(
+            SWINGUP_BOX2D,
+            Estimator::ReinforceReturns,
+            Method::Svpg,
+            10.0,
+            RELEASED,
+            Recipe::Released,
+        )
+        .unwrap();
+        let p = setup.params.get();
+        // 5,000 samples per agent of whole paths, from 20 copies of the env.
+        assert_eq!(p.num_envs, 20);
+        assert_eq!(p.sampling, Sampling::WholePaths { min_samples: 5000 });
+        assert_eq!(p.agent.weight_init, WeightInit::GlorotUniform);
+        assert_eq!(p.agent.actor_output_gain, 1.0);
+        assert_eq!(p.policy_adam.lr, 5e-3);
+        assert_eq!(p.objective, SvpgParams::code().objective);
+        assert_eq!(p.bandwidth, SvpgParams::code().bandwidth);
+        let EstimatorSetup::Reinforce(r) = &setup.estimator else {
+            panic!("not REINFORCE")
+        };
+        assert_eq!(
+            r,
+            &ReinforceParams {
+                baseline: false,
+                ..ReinforceParams::default()
+            }
+            .check()
+            .unwrap()
+        );
+        // The paper's recipe keeps the defaults.
+        let paper = CellSetup::new(
+            SWINGUP_BOX2D,
+            Estimator::Reinforce,
+            Method::Svpg,
+            10.0,
+            PAPER,
+            Recipe::Paper,
+        )
+        .unwrap();
+        let q = paper.params.get();
+        assert_eq!(q.sampling, SvpgParams::default().sampling);
+        assert_eq!(q.agent.weight_init, SvpgParams::default().agent.weight_init);
+        assert_eq!(q.num_envs, 20);
     }
 }
