@@ -32,7 +32,6 @@ use crate::seeds::SeedSet;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rayon::prelude::*;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
@@ -657,17 +656,16 @@ impl RunCtx {
         let todo: Vec<usize> = (0..keys.len())
             .filter(|&i| matches!(sources[i], Source::Compute))
             .collect();
-        let results: Vec<Result<T>> = todo
-            .par_iter()
-            .map(|&i| {
-                let r = compute(i);
-                let (config, seed) = &keys[i];
-                self.board
-                    .settle((self.name, call, config.clone(), *seed), r.is_ok());
-                r
-            })
-            .collect();
+        let results = in_order(&todo, |&i| {
+            let r = compute(i);
+            let (config, seed) = &keys[i];
+            self.board
+                .settle((self.name, call, config.clone(), *seed), r.is_ok());
+            r
+        });
         for (&i, r) in todo.iter().zip(results) {
+            let r =
+                r.ok_or_else(|| XtaskError::Sweep(format!("{}: a cell was never run", self.name)))?;
             slots[i] = Some(r?);
         }
         // Cells of another experiment: wait for each, else compute it here.
@@ -684,8 +682,10 @@ impl RunCtx {
                 None => fallback.push(i),
             }
         }
-        let results: Vec<Result<T>> = fallback.par_iter().map(|&i| compute(i)).collect();
+        let results = in_order(&fallback, |&i| compute(i));
         for (&i, r) in fallback.iter().zip(results) {
+            let r =
+                r.ok_or_else(|| XtaskError::Sweep(format!("{}: a cell was never run", self.name)))?;
             slots[i] = Some(r?);
         }
         let missing: Vec<String> = keys
@@ -825,6 +825,31 @@ fn counts_text(c: &Cells) -> String {
         s.push_str(&format!(", {shared} shared"));
     }
     s
+}
+
+/// `f` of every item on the rayon pool, begun in the items' order: each of
+/// the pool's threads takes the next item not yet begun, so that a long sweep
+/// interrupted part way has finished its first cells (its first configs)
+/// rather than the first cells of each half, as a split `par_iter` would.
+/// The results come back in the items' order (None only for an item that
+/// was never run, which would be a bug here).
+fn in_order<I: Sync, R: Send>(items: &[I], f: impl Fn(&I) -> R + Sync) -> Vec<Option<R>> {
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<R>>> = Mutex::new((0..items.len()).map(|_| None).collect());
+    let workers = rayon::current_num_threads().min(items.len());
+    rayon::scope(|scope| {
+        for _ in 0..workers {
+            scope.spawn(|_| loop {
+                let i = next.fetch_add(1, Ordering::SeqCst);
+                let Some(item) = items.get(i) else { break };
+                let r = f(item);
+                if let Ok(mut v) = results.lock() {
+                    v[i] = Some(r);
+                }
+            });
+        }
+    });
+    results.into_inner().unwrap_or_else(|e| e.into_inner())
 }
 
 /// FNV-1a of a name: the experiment's RNG key.
@@ -1247,6 +1272,40 @@ mod tests {
             }
             assert!(per.iter().all(|&p| p == 12 / count || p == 12 / count + 1));
         }
+    }
+
+    #[test]
+    fn in_order_begins_items_in_order_and_returns_them_in_order() {
+        let items: Vec<usize> = (0..40).collect();
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let begun = Mutex::new(Vec::new());
+            let out = pool.install(|| {
+                in_order(&items, |&i| {
+                    begun.lock().unwrap().push(i);
+                    std::thread::sleep(std::time::Duration::from_millis((i % 3) as u64));
+                    i * i
+                })
+            });
+            let want: Vec<Option<usize>> = items.iter().map(|i| Some(i * i)).collect();
+            assert_eq!(out, want);
+            let begun = begun.into_inner().unwrap();
+            // Every item once; with one thread, exactly in order. With more,
+            // no item begins before one that is `threads` places earlier.
+            let mut sorted = begun.clone();
+            sorted.sort();
+            assert_eq!(sorted, items);
+            for (pos, &i) in begun.iter().enumerate() {
+                assert!(
+                    i < pos + threads,
+                    "item {i} began at {pos} on {threads} threads"
+                );
+            }
+        }
+        assert!(in_order(&[] as &[u8], |_| 1).is_empty());
     }
 
     #[test]

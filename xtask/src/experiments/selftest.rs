@@ -88,8 +88,10 @@ fn chain(ctx: &RunCtx, config: &str, seed: u64, rng: &mut ChaCha8Rng) -> Result<
     let ckpt = ctx.cell_dir(config, seed)?.join("checkpoint.json");
     let mut path = vec![0.0];
     if ckpt.exists() {
-        let text = std::fs::read_to_string(&ckpt).map_err(XtaskError::io(&ckpt))?;
-        let c: Checkpoint = serde_json::from_str(&text)?;
+        let bytes = std::fs::read(&ckpt).map_err(XtaskError::io(&ckpt))?;
+        // The exact reader: serde_json's own rounds some floats by one unit in
+        // the last place, and a resumed chain must continue the same numbers.
+        let c: Checkpoint = crate::cell_json::from_slice(&bytes)?;
         let pos: u128 = c
             .word_pos
             .parse()
