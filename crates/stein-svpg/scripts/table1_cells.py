@@ -14,7 +14,7 @@ import pathlib
 import re
 import sys
 
-ORDER = [f"{e}_{t}_{m}" for e in ("a2c", "reinforce") for t in ("swingup", "dpend")
+ORDER = [f"{e}_{t}_{m}" for e in ("a2c", "reinforce", "reinforce_returns") for t in ("swingup", "dpend")
          for m in ("joint", "independent", "svpg")]
 
 
