@@ -94,6 +94,18 @@ fn assert_same_tree(a: &Path, b: &Path) {
     assert!(ta.contains_key(&format!("{NAME}/chains.png")));
 }
 
+/// `b` holds what `a` does, byte for byte, besides the files whose names
+/// contain `aside` (cells moved aside).
+fn assert_same_tree_but(a: &Path, b: &Path, aside: &str) {
+    let mut tb = tree(b);
+    tb.retain(|k, _| !k.contains(aside));
+    let ta = tree(a);
+    assert_eq!(ta.keys().collect::<Vec<_>>(), tb.keys().collect::<Vec<_>>());
+    for (k, v) in &ta {
+        assert!(tb[k] == *v, "{k} differs");
+    }
+}
+
 fn cells(out: &Path) -> usize {
     std::fs::read_dir(out.join(NAME).join("cells"))
         .map(|d| {
@@ -483,13 +495,7 @@ fn unreadable_cells_are_moved_aside_and_recomputed() {
     }
     assert!(err.contains("cells: 3 run, 3 reused"), "{err}");
     // Apart from the files moved aside, the output is the uninterrupted one.
-    let mut t = tree(&damaged);
-    t.retain(|k, _| !k.ends_with(".corrupt"));
-    let w = tree(&whole);
-    assert_eq!(t.keys().collect::<Vec<_>>(), w.keys().collect::<Vec<_>>());
-    for (k, v) in &w {
-        assert!(t[k] == *v, "{k} differs");
-    }
+    assert_same_tree_but(&whole, &damaged, ".corrupt");
 
     // A second damage of the same cell keeps the first file aside too.
     std::fs::write(&garbled, "again\n").unwrap();
@@ -601,13 +607,7 @@ fn cells_of_changed_settings_are_stale_and_recomputed() {
     let err = ok(&reproduce(1, &changed, &["--resume"]));
     assert!(err.contains("cells: 3 run, 3 reused"), "{err}");
     assert!(cells.join("c0-b-s0.json.stale-2").exists());
-    let mut t = tree(&changed);
-    t.retain(|k, _| !k.contains(".stale"));
-    let w = tree(&whole);
-    assert_eq!(t.keys().collect::<Vec<_>>(), w.keys().collect::<Vec<_>>());
-    for (k, v) in &w {
-        assert!(t[k] == *v, "{k} differs");
-    }
+    assert_same_tree_but(&whole, &changed, ".stale");
 
     // A cell stored before cells kept their settings is reused, with a warning.
     let a1 = cells.join("c0-a-s1.json");
