@@ -35,8 +35,8 @@ pub fn experiments() -> Vec<Experiment> {
         },
         Experiment {
             name: "svpg-released",
-            description: "REINFORCE as the SVPG authors' released code runs it x {cartpole swing-up, double pendulum} x {Joint, Independent, SVPG}: best agent's test return",
-            paper: "Liu et al. 2017, Table 1's REINFORCE row; the authors' plotting notebook (largelymfs/svpg_REINFORCE) logs SVPG 405.17 and Independent 234.30 on swing-up, -341.07 and -910.60 on the double pendulum",
+            description: "Table 1 with the settings of the SVPG authors' released REINFORCE code: {their REINFORCE, A2C} x {cartpole swing-up, double pendulum} x {Joint, Independent, SVPG}: best agent's test return",
+            paper: "Liu et al. 2017, Table 1; the authors' plotting notebook (largelymfs/svpg_REINFORCE) logs REINFORCE SVPG 405.17 and Independent 234.30 on swing-up, -341.07 and -910.60 on the double pendulum",
             run: released,
         },
         Experiment {
@@ -450,19 +450,18 @@ struct MethodGrid {
 }
 
 impl MethodGrid {
+    /// The three methods for each (estimator, task) pair, in the pairs'
+    /// order (the order the sweep begins the cells in).
     fn run(
         ctx: &RunCtx,
-        estimators: &[Estimator],
-        tasks: &[Task],
+        pairs: &[(Estimator, Task)],
         scale: Scale,
         recipe: Recipe,
     ) -> Result<Self> {
         let mut grid = Vec::new();
-        for &est in estimators {
-            for &task in tasks {
-                for method in METHODS {
-                    grid.push((est, task, method));
-                }
+        for &(est, task) in pairs {
+            for method in METHODS {
+                grid.push((est, task, method));
             }
         }
         let configs: Vec<String> = grid
@@ -636,7 +635,11 @@ fn table1(ctx: &RunCtx) -> Result<Outcome> {
     let scale = ctx.profile.pick(QUICK, PAPER);
     let estimators = [Estimator::A2c, Estimator::Reinforce];
     let tasks = [swingup(ctx.profile), DPEND];
-    let grid = MethodGrid::run(ctx, &estimators, &tasks, scale, Recipe::Paper)?;
+    let pairs: Vec<(Estimator, Task)> = estimators
+        .iter()
+        .flat_map(|&e| tasks.iter().map(move |&t| (e, t)))
+        .collect();
+    let grid = MethodGrid::run(ctx, &pairs, scale, Recipe::Paper)?;
     let mut out = Outcome::default();
     grid.report(ctx, |e, t, m| Some(table1_paper(e, t, m)), &mut out)?;
     // Table 1's ordering, SVPG >= Independent >= Joint, per estimator and
@@ -696,30 +699,37 @@ const RELEASED_QUICK: Scale = Scale {
     policy_lr: 5e-3,
 };
 
-/// svpg-released: Table 1's REINFORCE half with every setting of the authors'
-/// released code ([`Recipe::Released`], [`Estimator::ReinforceReturns`],
-/// [`RELEASED`]) instead of the paper's description of them; the ordering
-/// SVPG >= Independent >= Joint is reported, not a threshold.
+/// svpg-released: Table 1 with every setting of the authors' released
+/// REINFORCE code ([`Recipe::Released`], [`RELEASED`]) instead of the paper's
+/// description of them: their REINFORCE ([`Estimator::ReinforceReturns`]),
+/// and the paper's A2C, whose code they did not release, under the same
+/// settings. The ordering SVPG >= Independent >= Joint is reported, not a
+/// threshold.
 fn released(ctx: &RunCtx) -> Result<Outcome> {
     let scale = ctx.profile.pick(RELEASED_QUICK, RELEASED);
     // The released code runs rllab's Box2D cart-pole, in both profiles.
-    let tasks = [SWINGUP_BOX2D, DPEND];
-    let estimators = [Estimator::ReinforceReturns];
-    let grid = MethodGrid::run(ctx, &estimators, &tasks, scale, Recipe::Released)?;
+    // Swing-up first, so that an interrupted run has finished it.
+    let pairs = [
+        (Estimator::ReinforceReturns, SWINGUP_BOX2D),
+        (Estimator::A2c, SWINGUP_BOX2D),
+        (Estimator::ReinforceReturns, DPEND),
+        (Estimator::A2c, DPEND),
+    ];
+    let grid = MethodGrid::run(ctx, &pairs, scale, Recipe::Released)?;
     let mut out = Outcome::default();
     grid.report(ctx, |e, t, m| Some(table1_paper(e, t, m)), &mut out)?;
-    for task in tasks {
-        let (above_independent, above_joint) = grid.ordering(Estimator::ReinforceReturns, task);
+    for (est, task) in pairs {
+        let (above_independent, above_joint) = grid.ordering(est, task);
         out.metrics.push(above_independent);
         out.metrics.push(above_joint);
     }
     scale.config(&mut out);
     out.config("alpha", 10.0);
     out.notes.push(format!(
-        "The released code's settings: REINFORCE without a critic (discounted returns standardised over the \
-         batch), Adam {}, grad J per sample with the median-heuristic bandwidth at scale 0.5, Glorot-uniform \
+        "The released code's settings: its REINFORCE without a critic (discounted returns standardised over the \
+         batch), or the paper's A2C (GAE lambda 1, gamma 0.99; the authors did not release it), Adam {}, grad J per sample with the median-heuristic bandwidth at scale 0.5, Glorot-uniform \
          initialisation at output gain 1, rllab's whole-path sampler at {} samples per agent, {} agents x {} \
-         iterations. The paper figures are Table 1's REINFORCE row; the authors' notebook logs the seed-mean \
+         iterations. The paper figures are Table 1's (its REINFORCE row for `reinforce_returns`); the authors' notebook logs the seed-mean \
          curve peak (`_curve_peak`) of its own runs of this code at 405.17 (SVPG) and 234.30 (Independent) on \
          swing-up and -341.07 and -910.60 on the double pendulum. docs/stein-svpg.md compares it with svpg-table1.",
         scale.policy_lr,
