@@ -645,10 +645,10 @@ mod tests {
 
     #[test]
     fn loop_state_round_trips_returns_exactly() {
-        // A value serde_json's default reader reads back one unit off.
+        // A value serde_json's reader reads back one unit off unless its
+        // float_roundtrip feature is on (it is in some builds of the
+        // workspace, not in stein-sql's own).
         let x = -1.7258402206900239f64;
-        let plain: f64 = serde_json::from_str(&serde_json::to_string(&x).unwrap()).unwrap();
-        assert_ne!(plain.to_bits(), x.to_bits());
         let st = LoopState {
             env: "MultiGoal-v0".into(),
             seed: 3,
