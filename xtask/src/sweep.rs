@@ -419,7 +419,7 @@ impl RunCtx {
         let keys: Vec<(String, u64)> = seeds.iter().map(|s| (String::new(), s)).collect();
         self.run_cells(
             keys,
-            GridOptions::default(),
+            &[],
             &|_| None,
             |_, seed| seeded_rng(self.name, seed),
             |_, seed, rng| f(seed, rng),
@@ -501,7 +501,7 @@ impl RunCtx {
         };
         let flat = self.run_cells(
             keys,
-            options,
+            options.same,
             &settings_of,
             |config, seed| seeded_rng(&format!("{}/{config}", self.name), seed),
             f,
@@ -534,7 +534,7 @@ impl RunCtx {
     fn run_cells<T, R, F>(
         &self,
         keys: Vec<(String, u64)>,
-        options: GridOptions<'_>,
+        same: &[(&str, SameAs)],
         settings_of: &(dyn Fn(&str) -> Option<String> + Sync),
         rng_of: R,
         f: F,
@@ -560,11 +560,7 @@ impl RunCtx {
                 let settings = settings_of(config);
                 let settings = settings.as_deref();
                 match self.decode(&path, &bytes, (self.name, call, config, *seed)) {
-                    Ok((stored, _))
-                        if settings.is_some()
-                            && stored.is_some()
-                            && stored.as_deref() != settings =>
-                    {
+                    Ok((stored, _)) if settings_differ(settings, stored.as_deref()) => {
                         let aside = move_aside_as(&path, "stale")?;
                         eprintln!(
                             "warning: {}: computed with other settings than `{config}` has now; moved it to {}; {}",
@@ -603,8 +599,7 @@ impl RunCtx {
                 }
             }
             slots.push(None);
-            let borrow = options
-                .same
+            let borrow = same
                 .iter()
                 .find(|(c, _)| c == config)
                 .map(|(_, s)| *s)
@@ -663,11 +658,7 @@ impl RunCtx {
                 .settle((self.name, call, config.clone(), *seed), r.is_ok());
             r
         });
-        for (&i, r) in todo.iter().zip(results) {
-            let r =
-                r.ok_or_else(|| XtaskError::Sweep(format!("{}: a cell was never run", self.name)))?;
-            slots[i] = Some(r?);
-        }
+        self.place(&mut slots, &todo, results)?;
         // Cells of another experiment: wait for each, else compute it here.
         let mut fallback = Vec::new();
         for (i, src) in sources.iter().enumerate() {
@@ -683,11 +674,7 @@ impl RunCtx {
             }
         }
         let results = in_order(&fallback, |&i| compute(i));
-        for (&i, r) in fallback.iter().zip(results) {
-            let r =
-                r.ok_or_else(|| XtaskError::Sweep(format!("{}: a cell was never run", self.name)))?;
-            slots[i] = Some(r?);
-        }
+        self.place(&mut slots, &fallback, results)?;
         let missing: Vec<String> = keys
             .iter()
             .zip(&sources)
@@ -708,6 +695,22 @@ impl RunCtx {
             .into_iter()
             .collect::<Option<Vec<T>>>()
             .ok_or_else(|| XtaskError::Sweep(format!("{}: a cell has no value", self.name)))
+    }
+
+    /// Puts the results of [`in_order`] over the cell indices `list` into
+    /// their slots, or returns the first cell's error.
+    fn place<T>(
+        &self,
+        slots: &mut [Option<T>],
+        list: &[usize],
+        results: Vec<Option<Result<T>>>,
+    ) -> Result<()> {
+        for (&i, r) in list.iter().zip(results) {
+            let r =
+                r.ok_or_else(|| XtaskError::Sweep(format!("{}: a cell was never run", self.name)))?;
+            slots[i] = Some(r?);
+        }
+        Ok(())
     }
 
     /// Writes a computed value as cell (`config`, `seed`) of call `call` and
@@ -766,7 +769,7 @@ impl RunCtx {
         else {
             return Ok(None);
         };
-        if settings.is_some() && theirs.is_some() && theirs.as_deref() != settings {
+        if settings_differ(settings, theirs.as_deref()) {
             eprintln!(
                 "warning: {}: `{config}` is declared the same as {}'s `{}`, but their settings differ; computing it here",
                 self.name, s.experiment, s.config
@@ -825,6 +828,14 @@ fn counts_text(c: &Cells) -> String {
         s.push_str(&format!(", {shared} shared"));
     }
     s
+}
+
+/// Whether a stored cell's settings (`stored`) say it was computed under
+/// other settings than the experiment gives now (`ours`). Either side
+/// recording none (an experiment that gives none, a cell stored before
+/// settings were kept) is not a difference.
+fn settings_differ(ours: Option<&str>, stored: Option<&str>) -> bool {
+    matches!((ours, stored), (Some(a), Some(b)) if a != b)
 }
 
 /// `f` of every item on the rayon pool, begun in the items' order: each of
