@@ -417,27 +417,20 @@ const METHODS: [Method; 3] = [Method::Joint, Method::Independent, Method::Svpg];
 /// Table 1's published best test returns and iterations to 95% (its REINFORCE
 /// row for both REINFORCE estimators).
 fn table1_paper(est: Estimator, task: &str, method: Method) -> (f64, f64) {
-    match (est, task, method) {
-        (Estimator::A2c, "swingup", Method::Joint) => (308.71, 189.0),
-        (Estimator::A2c, "swingup", Method::Independent) => (419.62, 474.0),
-        (Estimator::A2c, "swingup", Method::Svpg) => (436.84, 171.0),
-        (Estimator::A2c, _, Method::Joint) => (-938.73, 46.0),
-        (Estimator::A2c, _, Method::Independent) => (-256.64, 638.0),
-        (Estimator::A2c, _, Method::Svpg) => (-244.85, 199.0),
-        (Estimator::Reinforce | Estimator::ReinforceReturns, "swingup", Method::Joint) => {
-            (232.96, 253.0)
-        }
-        (Estimator::Reinforce | Estimator::ReinforceReturns, "swingup", Method::Independent) => {
-            (391.46, 594.0)
-        }
-        (Estimator::Reinforce | Estimator::ReinforceReturns, "swingup", Method::Svpg) => {
-            (426.69, 238.0)
-        }
-        (Estimator::Reinforce | Estimator::ReinforceReturns, _, Method::Joint) => (-892.31, 446.0),
-        (Estimator::Reinforce | Estimator::ReinforceReturns, _, Method::Independent) => {
-            (-797.45, 443.0)
-        }
-        (Estimator::Reinforce | Estimator::ReinforceReturns, _, Method::Svpg) => (-319.66, 327.0),
+    let a2c = est == Estimator::A2c;
+    match (a2c, task, method) {
+        (true, "swingup", Method::Joint) => (308.71, 189.0),
+        (true, "swingup", Method::Independent) => (419.62, 474.0),
+        (true, "swingup", Method::Svpg) => (436.84, 171.0),
+        (true, _, Method::Joint) => (-938.73, 46.0),
+        (true, _, Method::Independent) => (-256.64, 638.0),
+        (true, _, Method::Svpg) => (-244.85, 199.0),
+        (false, "swingup", Method::Joint) => (232.96, 253.0),
+        (false, "swingup", Method::Independent) => (391.46, 594.0),
+        (false, "swingup", Method::Svpg) => (426.69, 238.0),
+        (false, _, Method::Joint) => (-892.31, 446.0),
+        (false, _, Method::Independent) => (-797.45, 443.0),
+        (false, _, Method::Svpg) => (-319.66, 327.0),
     }
 }
 
@@ -497,15 +490,10 @@ impl MethodGrid {
     }
 
     /// Per config: the best test return, iterations to 95%, and the authors'
-    /// seed-mean curve peak and its iteration (beside `paper`'s best and
-    /// iterations, where it has them); the per-seed table; the curves of the
-    /// best and the mean agent, one panel per estimator and task.
-    fn report(
-        &self,
-        ctx: &RunCtx,
-        paper: impl Fn(Estimator, &str, Method) -> Option<(f64, f64)>,
-        out: &mut Outcome,
-    ) -> Result<()> {
+    /// seed-mean curve peak and its iteration, beside Table 1's best and
+    /// iterations; the per-seed table; the curves of the best and the mean
+    /// agent, one panel per estimator and task.
+    fn report(&self, ctx: &RunCtx, out: &mut Outcome) -> Result<()> {
         let mut table = Table::new(&[
             "config",
             "seed",
@@ -527,12 +515,8 @@ impl MethodGrid {
                 let mean_test = c.test.iter().sum::<f64>() / c.test.len().max(1) as f64;
                 table.push(vec![k as f64, seed as f64, *b, mean_test, *it]);
             }
-            let published = paper(*est, task.key, *method);
-            let with_paper = |m: Metric, v: Option<f64>| match v {
-                Some(v) => m.paper(v),
-                None => m,
-            };
-            out.metrics.push(with_paper(
+            let (paper_best, paper_iters) = table1_paper(*est, task.key, *method);
+            out.metrics.push(
                 Metric::over_seeds(
                     &format!("{config}_best"),
                     &best,
@@ -542,35 +526,35 @@ impl MethodGrid {
                         est.key(),
                         task.env
                     ),
-                ),
-                published.map(|p| p.0),
-            ));
+                )
+                .paper(paper_best),
+            );
             let finite_iters: Vec<f64> = iters.iter().copied().filter(|v| v.is_finite()).collect();
-            out.metrics.push(with_paper(
+            out.metrics.push(
                 Metric::over_seeds(
                     &format!("{config}_iters95"),
                     &finite_iters,
                     "iterations until the best agent's training return is within 5% of its maximum, mean over seeds (the paper counts to its 1000-iteration maximum)",
-                ),
-                published.map(|p| p.1),
-            ));
+                )
+                .paper(paper_iters),
+            );
             let (curve_peak, curve_peak_iteration) = seed_mean_peak(runs);
-            out.metrics.push(with_paper(
+            out.metrics.push(
                 Metric::new(
                     &format!("{config}_curve_peak"),
                     curve_peak,
                     "the SVPG authors' reading (their plotting notebook): the best agent's training return averaged over seeds at each iteration, maximum over iterations",
-                ),
-                published.map(|p| p.0),
-            ));
-            out.metrics.push(with_paper(
+                )
+                .paper(paper_best),
+            );
+            out.metrics.push(
                 Metric::new(
                     &format!("{config}_curve_peak_iteration"),
                     curve_peak_iteration,
                     "the first iteration at which that seed-mean curve is within 5% of its maximum",
-                ),
-                published.map(|p| p.1),
-            ));
+                )
+                .paper(paper_iters),
+            );
             let title = format!("{} {}", est.key(), task.key);
             let (b, m) = curves(runs, method.name());
             for (panels, curve) in [(&mut panels_best, b), (&mut panels_mean, m)] {
@@ -641,7 +625,7 @@ fn table1(ctx: &RunCtx) -> Result<Outcome> {
         .collect();
     let grid = MethodGrid::run(ctx, &pairs, scale, Recipe::Paper)?;
     let mut out = Outcome::default();
-    grid.report(ctx, |e, t, m| Some(table1_paper(e, t, m)), &mut out)?;
+    grid.report(ctx, &mut out)?;
     // Table 1's ordering, SVPG >= Independent >= Joint, per estimator and
     // task: thresholds on swing-up (issues 5 and 14), reported on the double
     // pendulum.
@@ -717,7 +701,7 @@ fn released(ctx: &RunCtx) -> Result<Outcome> {
     ];
     let grid = MethodGrid::run(ctx, &pairs, scale, Recipe::Released)?;
     let mut out = Outcome::default();
-    grid.report(ctx, |e, t, m| Some(table1_paper(e, t, m)), &mut out)?;
+    grid.report(ctx, &mut out)?;
     for (est, task) in pairs {
         let (above_independent, above_joint) = grid.ordering(est, task);
         out.metrics.push(above_independent);
