@@ -115,20 +115,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Some(other) => return Err(format!("argument 11 ({other:?}): orthogonal or glorot").into()),
     };
     params.num_envs = arg(&args, 12, params.num_envs)?;
-    params.sampling = match args.get(13).map(String::as_str) {
-        None | Some("fresh") => Sampling::FreshEpisodes,
-        Some("complete") => Sampling::CompletePaths,
+    match args.get(13).map(String::as_str) {
+        None | Some("fresh") => params.sampling = Sampling::FreshEpisodes,
+        Some("complete") => params.sampling = Sampling::CompletePaths,
         // rllab's sampler: whole paths until the episodes' samples are
         // drawn, from twice as many copies.
-        Some("whole") => {
-            let min_samples = params.num_envs * HORIZON;
-            params.num_envs *= 2;
-            Sampling::WholePaths { min_samples }
-        }
+        Some("whole") => params = params.with_whole_paths(),
         Some(other) => {
             return Err(format!("argument 13 ({other:?}): fresh, complete or whole").into())
         }
-    };
+    }
     let a2c = A2cParams {
         gamma: 0.99,
         gae_lambda: 1.0,

@@ -191,6 +191,18 @@ impl SvpgParams {
         }
     }
 
+    /// rllab's batch sampler on these settings: whole paths until each
+    /// particle has `num_envs x num_steps` samples ([`Sampling::WholePaths`]),
+    /// drawn from twice as many env copies, so that the batch can be topped
+    /// up with whole paths as rllab's sampler does.
+    pub fn with_whole_paths(mut self) -> Self {
+        self.sampling = Sampling::WholePaths {
+            min_samples: self.num_envs * self.num_steps,
+        };
+        self.num_envs *= 2;
+        self
+    }
+
     /// Small settings for cartpole balancing (ours, for tests and examples):
     /// 4 particles x 8 copies x 5 continuing steps, 64-64 tanh, Adam 7e-4
     /// (SB3's A2C rate), gradient clip 0.5 as SB3's A2C.

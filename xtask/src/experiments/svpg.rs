@@ -16,7 +16,7 @@ use stein_ops::Schedule;
 use stein_pg::{
     A2cParams, PolicyGradient, ReinforceParams, ValidA2cParams, ValidReinforceParams, WeightInit,
 };
-use stein_svpg::{Method, Sampling, Svpg, SvpgParams, ValidSvpgParams};
+use stein_svpg::{Method, Svpg, SvpgParams, ValidSvpgParams};
 
 /// The experiments of this family.
 pub fn experiments() -> Vec<Experiment> {
@@ -292,10 +292,7 @@ impl CellSetup {
         if recipe == Recipe::Released {
             params.agent.weight_init = WeightInit::GlorotUniform;
             params.agent.actor_output_gain = 1.0;
-            params.num_envs = 2 * scale.envs_per_agent;
-            params.sampling = Sampling::WholePaths {
-                min_samples: scale.envs_per_agent * task.horizon,
-            };
+            params = params.with_whole_paths();
         }
         let estimator = match est {
             Estimator::A2c => EstimatorSetup::A2c(
@@ -1000,7 +997,10 @@ mod tests {
         let p = setup.params.get();
         // 5,000 samples per agent of whole paths, from 20 copies of the env.
         assert_eq!(p.num_envs, 20);
-        assert_eq!(p.sampling, Sampling::WholePaths { min_samples: 5000 });
+        assert_eq!(
+            p.sampling,
+            stein_svpg::Sampling::WholePaths { min_samples: 5000 }
+        );
         assert_eq!(p.agent.weight_init, WeightInit::GlorotUniform);
         assert_eq!(p.agent.actor_output_gain, 1.0);
         assert_eq!(p.policy_adam.lr, 5e-3);
