@@ -1,16 +1,15 @@
-//! Reading stored cells back exactly.
+//! Reading stored cells back exactly, NaN included.
 //!
-//! serde_json writes every finite `f64` in its shortest round-trip form, but its
-//! default reader rounds some of them by one unit in the last place (its exact
-//! reader is a crate feature that would rebuild candle for the whole workspace).
-//! A cell must come back bit for bit, so a resumed sweep aggregates what an
-//! uninterrupted one does and the results equal those of a run that never stored
-//! them. This reader parses the JSON text into a tree that keeps numbers as text
-//! and converts them with the standard library (`str::parse`, correctly rounded).
-//!
-//! JSON has no NaN or infinity: serde_json writes them as `null`, and a `null`
-//! read where a float is expected comes back as NaN (so an infinity comes back
-//! as NaN).
+//! serde_json writes every finite `f64` in its shortest round-trip form and,
+//! with the workspace's `float_roundtrip` feature, reads it back bit for bit.
+//! What it cannot read back is a NaN: JSON has none, serde_json writes every
+//! non-finite float as `null`, and its reader rejects `null` where a float is
+//! expected. A cell's metrics are NaN where a quantity is undefined (a run that
+//! never reached a threshold), so cells are read with this reader instead: it
+//! parses the JSON text into a tree that keeps numbers as text, converts them
+//! with the standard library (`str::parse`, correctly rounded), and reads a
+//! `null` where a float is expected as NaN (so an infinity comes back as NaN).
+//! A resumed sweep then aggregates exactly what an uninterrupted one does.
 
 use serde::de::{
     self, DeserializeOwned, DeserializeSeed, EnumAccess, Error as _, IntoDeserializer, MapAccess,
@@ -533,7 +532,7 @@ mod tests {
 
     #[test]
     fn every_float_round_trips_bit_for_bit() {
-        // serde_json's default reader misses some of these by one ulp.
+        // Without float_roundtrip, serde_json's reader misses some of these by one ulp.
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let xs: Vec<f64> = (0..20_000)
             .map(|i| match i % 3 {

@@ -322,52 +322,8 @@ struct LoopState {
     rng_seed: Vec<u8>,
     rng_stream: u64,
     rng_word_pos: String,
-    #[serde(with = "exact_episodes")]
     episodes: Vec<(usize, f64)>,
-    #[serde(with = "exact_evals")]
     evals: Vec<EvalPoint>,
-}
-
-// The returns in state.json are stored as their bit patterns: serde_json's
-// reader (without its float_roundtrip feature) rounds some decimals by one unit
-// in the last place, and a resumed run must report the uninterrupted one's
-// numbers exactly.
-mod exact_episodes {
-    use serde::{Deserialize, Deserializer, Serialize, Serializer};
-
-    pub fn serialize<S: Serializer>(v: &[(usize, f64)], s: S) -> Result<S::Ok, S::Error> {
-        let bits: Vec<(usize, u64)> = v.iter().map(|&(t, r)| (t, r.to_bits())).collect();
-        bits.serialize(s)
-    }
-
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<(usize, f64)>, D::Error> {
-        let bits = Vec::<(usize, u64)>::deserialize(d)?;
-        Ok(bits
-            .into_iter()
-            .map(|(t, b)| (t, f64::from_bits(b)))
-            .collect())
-    }
-}
-
-mod exact_evals {
-    use super::EvalPoint;
-    use serde::{Deserializer, Serializer};
-
-    pub fn serialize<S: Serializer>(v: &[EvalPoint], s: S) -> Result<S::Ok, S::Error> {
-        let pairs: Vec<(usize, f64)> = v.iter().map(|e| (e.global_step, e.mean_return)).collect();
-        super::exact_episodes::serialize(&pairs, s)
-    }
-
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<EvalPoint>, D::Error> {
-        let pairs = super::exact_episodes::deserialize(d)?;
-        Ok(pairs
-            .into_iter()
-            .map(|(global_step, mean_return)| EvalPoint {
-                global_step,
-                mean_return,
-            })
-            .collect())
-    }
 }
 
 fn io_err(path: &Path) -> impl Fn(std::io::Error) -> SqlError + '_ {
@@ -646,8 +602,7 @@ mod tests {
     #[test]
     fn loop_state_round_trips_returns_exactly() {
         // A value serde_json's reader reads back one unit off unless its
-        // float_roundtrip feature is on (it is in some builds of the
-        // workspace, not in stein-sql's own).
+        // float_roundtrip feature is on (the workspace turns it on).
         let x = -1.7258402206900239f64;
         let st = LoopState {
             env: "MultiGoal-v0".into(),

@@ -89,9 +89,9 @@ fn chain(ctx: &RunCtx, config: &str, seed: u64, rng: &mut ChaCha8Rng) -> Result<
     let mut path = vec![0.0];
     if ckpt.exists() {
         let bytes = std::fs::read(&ckpt).map_err(XtaskError::io(&ckpt))?;
-        // The exact reader: serde_json's own rounds some floats by one unit in
-        // the last place, and a resumed chain must continue the same numbers.
-        let c: Checkpoint = crate::cell_json::from_slice(&bytes)?;
+        // Exact (the workspace's float_roundtrip): a resumed chain must
+        // continue the same numbers.
+        let c: Checkpoint = serde_json::from_slice(&bytes)?;
         let pos: u128 = c
             .word_pos
             .parse()
