@@ -19,7 +19,7 @@
 //! Experiments run side by side, each on a thread of its own, and hand their
 //! cells to the global rayon pool. A cell that computes exactly what a cell of
 //! another experiment computes ([`SameAs`], for instance svpg-alpha's alpha = 10
-//! and svpg-table1's A2C SVPG on swing-up) is taken from that experiment when
+//! and svpg-stated's A2C SVPG on swing-up) is taken from that experiment when
 //! both run in one sweep: the borrowing experiment waits, on its own thread, for
 //! the other's cell to be stored and stores a copy under its own name. Its cell
 //! file holds the same bytes as if it had computed the cell itself, so the

@@ -1,8 +1,8 @@
-"""How often a three-seed sweep of svpg-table1 would show Table 1's ordering.
+"""How often a three-seed sweep of svpg-stated would show Table 1's ordering.
 
-`python3 seed_subsets.py DIR/svpg-table1/metrics.csv [REINFORCE_SWINGUP_INDEX]`
+`python3 seed_subsets.py DIR/svpg-stated/metrics.csv [REINFORCE_SWINGUP_INDEX]`
 reads the per-seed `best_test` of a run over many seeds (for instance
-`cargo xtask reproduce svpg-table1 --seeds 100..112 --out DIR`) and counts the
+`cargo xtask reproduce svpg-stated --seeds 100..112 --out DIR`) and counts the
 three-seed subsets whose means show SVPG >= Independent >= Joint on swing-up,
 per estimator and for both at once. Config indices are the experiment's grid
 order: A2C swing-up Joint, Independent, SVPG at 0, 1, 2; REINFORCE swing-up at

@@ -1,4 +1,4 @@
-"""The rows of docs/stein-svpg.md's tables of svpg-table1 cells, read from the cells.
+"""The rows of docs/stein-svpg.md's tables of svpg-table1 and svpg-stated cells, read from the cells.
 
 `python3 table1_cells.py CELLS [OTHER_CELLS] [--task swingup]` reads every
 `c0-*-s*.json` cell in CELLS (for instance `docs/results/paper/svpg-table1/cells`)

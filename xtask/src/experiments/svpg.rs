@@ -23,21 +23,21 @@ pub fn experiments() -> Vec<Experiment> {
     vec![
         Experiment {
             name: "svpg-table1",
-            description: "{A2C, REINFORCE} x {cartpole swing-up, double pendulum} x {Joint, Independent, SVPG}: best agent's test return",
-            paper: "Liu et al. 2017, Table 1 (best test return / iterations to within 5% of the maximum, 1000 iterations, 5 seeds)",
+            description: "{A2C, REINFORCE} x {cartpole swing-up, double pendulum} x {Joint, Independent, SVPG} with the settings of the SVPG authors' released code: best agent's test return",
+            paper: "Liu et al. 2017, Table 1 (best test return / iterations to within 5% of the maximum, 1000 iterations, 5 seeds); the authors' plotting notebook (largelymfs/svpg_REINFORCE) logs REINFORCE SVPG 405.17 and Independent 234.30 on swing-up, -341.07 and -910.60 on the double pendulum",
             run: table1,
+        },
+        Experiment {
+            name: "svpg-stated",
+            description: "Table 1 with the settings as the paper states them (10,000 samples, critic-based REINFORCE, this project's initialisation and sampler) instead of the released code's: best agent's test return",
+            paper: "Liu et al. 2017, Table 1 (best test return / iterations to within 5% of the maximum, 1000 iterations, 5 seeds)",
+            run: stated,
         },
         Experiment {
             name: "svpg-alpha",
             description: "SVPG-A2C on cartpole swing-up with alpha in {1, 10, 100} beside Independent",
             paper: "Liu et al. 2017, Fig. 4: alpha = 10 best, alpha = 100 over-repels, small alpha behaves like independent agents",
             run: alpha_sweep,
-        },
-        Experiment {
-            name: "svpg-released",
-            description: "Table 1 with the settings of the SVPG authors' released REINFORCE code: {their REINFORCE, A2C} x {cartpole swing-up, double pendulum} x {Joint, Independent, SVPG}: best agent's test return",
-            paper: "Liu et al. 2017, Table 1; the authors' plotting notebook (largelymfs/svpg_REINFORCE) logs REINFORCE SVPG 405.17 and Independent 234.30 on swing-up, -341.07 and -910.60 on the double pendulum",
-            run: released,
         },
         Experiment {
             name: "svpg-easy",
@@ -612,7 +612,13 @@ impl MethodGrid {
     }
 }
 
-fn table1(ctx: &RunCtx) -> Result<Outcome> {
+/// svpg-stated: Table 1 with the settings as this project reads section 5 of
+/// the paper ([`Recipe::Paper`], 10,000 samples per agent, Adam 1e-3,
+/// stein-pg's REINFORCE with a critic baseline). Kept beside svpg-table1 because
+/// it measures what the stated settings give: at the paper's scale Joint beats
+/// Independent on every estimator and task, and nothing balances on swing-up
+/// (docs/stein-svpg.md). The ordering is reported, not a threshold.
+fn stated(ctx: &RunCtx) -> Result<Outcome> {
     let scale = ctx.profile.pick(QUICK, PAPER);
     let estimators = [Estimator::A2c, Estimator::Reinforce];
     let tasks = [swingup(ctx.profile), DPEND];
@@ -623,38 +629,25 @@ fn table1(ctx: &RunCtx) -> Result<Outcome> {
     let grid = MethodGrid::run(ctx, &pairs, scale, Recipe::Paper)?;
     let mut out = Outcome::default();
     grid.report(ctx, &mut out)?;
-    // Table 1's ordering, SVPG >= Independent >= Joint, per estimator and
-    // task: thresholds on swing-up (issues 5 and 14), reported on the double
-    // pendulum.
-    for est in estimators {
-        for task in tasks {
-            let (above_independent, above_joint) = grid.ordering(est, task);
-            if task.key == SWINGUP.key {
-                out.metrics.push(above_independent.at_least(0.0, "issue 5"));
-                out.metrics.push(above_joint.at_least(0.0, "issue 14"));
-            } else {
-                out.metrics.push(above_independent);
-                out.metrics.push(above_joint);
-            }
-        }
+    for &(est, task) in &pairs {
+        let (above_independent, above_joint) = grid.ordering(est, task);
+        out.metrics.push(above_independent);
+        out.metrics.push(above_joint);
     }
     scale.config(&mut out);
     out.config("alpha", 10.0);
     out.notes.push(format!(
-        "metrics.csv's `config` column indexes summary.json's `config.configs`. Curves: the mean over seeds \
-         with a min-max band. The {} profile runs {} agents x {} samples per agent x {} iterations \
-         (paper: 16 x 10,000 x 1000), so its returns are far below Table 1's; its Adam step is {}.",
+        "The paper's settings as stated: stein-pg's A2C (GAE lambda 1, gamma 0.99) or REINFORCE with a critic \
+         baseline, grad J at the trajectory return's scale, orthogonal initialisation with the actor's output gain \
+         0.01, fresh 500-step episodes. metrics.csv's `config` column indexes summary.json's `config.configs`. \
+         The {} profile runs {} agents x {} samples per agent x {} iterations (paper: 16 x 10,000 x 1000) at \
+         Adam {}.",
         ctx.profile.name(),
         scale.agents,
         scale.envs_per_agent * 500,
         scale.iterations,
         scale.policy_lr
     ));
-    out.notes.push(
-        "`_iters95` counts iterations of this run; Table 1's second figure (its 'episodes') is read \
-         here as iterations of the paper's 1000."
-            .into(),
-    );
     Ok(out)
 }
 
@@ -669,24 +662,26 @@ const RELEASED: Scale = Scale {
     policy_lr: 5e-3,
 };
 
-/// A smoke-test scale of the released code's run: 4 agents x 1,000 samples x
-/// 20 iterations. Balancing takes hundreds of iterations there, so its
-/// returns say nothing about Table 1.
+/// svpg-table1's quick profile: the released run with its 16 agents, networks,
+/// step and sampler, at a fifth of its samples (1,000 per agent) and 80 of its
+/// 1000 iterations. None of its agents balance by then; what it keeps of Table 1
+/// is the ordering in the first iterations (docs/stein-svpg.md).
 const RELEASED_QUICK: Scale = Scale {
-    agents: 4,
+    agents: 16,
     envs_per_agent: 2,
-    iterations: 20,
-    test_episodes: 2,
+    iterations: 80,
+    test_episodes: 3,
     policy_lr: 5e-3,
 };
 
-/// svpg-released: Table 1 with every setting of the authors' released
-/// REINFORCE code ([`Recipe::Released`], [`RELEASED`]) instead of the paper's
-/// description of them: their REINFORCE ([`Estimator::ReinforceReturns`]),
-/// and the paper's A2C, whose code they did not release, under the same
-/// settings. The ordering SVPG >= Independent >= Joint is reported, not a
-/// threshold.
-fn released(ctx: &RunCtx) -> Result<Outcome> {
+/// svpg-table1: Table 1 with every setting of the authors' released REINFORCE
+/// code ([`Recipe::Released`], [`RELEASED`]), which is what Table 1's figures
+/// and the authors' logs come from: their REINFORCE
+/// ([`Estimator::ReinforceReturns`]), and the paper's A2C, whose code they did
+/// not release, under the same settings. Thresholds: Table 1's ordering, SVPG
+/// >= Independent >= Joint, on swing-up in both profiles and on the double
+/// pendulum in the paper profile (issues 5 and 14).
+fn table1(ctx: &RunCtx) -> Result<Outcome> {
     let scale = ctx.profile.pick(RELEASED_QUICK, RELEASED);
     // The released code runs rllab's Box2D cart-pole, in both profiles.
     // Swing-up first, so that an interrupted run has finished it.
@@ -701,23 +696,38 @@ fn released(ctx: &RunCtx) -> Result<Outcome> {
     grid.report(ctx, &mut out)?;
     for (est, task) in pairs {
         let (above_independent, above_joint) = grid.ordering(est, task);
-        out.metrics.push(above_independent);
-        out.metrics.push(above_joint);
+        // In the quick profile no agent has left the double pendulum's
+        // initial plateau, so its ordering there is reported only.
+        if task.key == SWINGUP_BOX2D.key || ctx.profile == crate::sweep::Profile::Paper {
+            out.metrics.push(above_independent.at_least(0.0, "issue 5"));
+            out.metrics.push(above_joint.at_least(0.0, "issue 14"));
+        } else {
+            out.metrics.push(above_independent);
+            out.metrics.push(above_joint);
+        }
     }
     scale.config(&mut out);
     out.config("alpha", 10.0);
     out.notes.push(format!(
         "The released code's settings: its REINFORCE without a critic (discounted returns standardised over the \
-         batch), or the paper's A2C (GAE lambda 1, gamma 0.99; the authors did not release it), Adam {}, grad J per sample with the median-heuristic bandwidth at scale 0.5, Glorot-uniform \
-         initialisation at output gain 1, rllab's whole-path sampler at {} samples per agent, {} agents x {} \
-         iterations. The paper figures are Table 1's (its REINFORCE row for `reinforce_returns`); the authors' notebook logs the seed-mean \
-         curve peak (`_curve_peak`) of its own runs of this code at 405.17 (SVPG) and 234.30 (Independent) on \
-         swing-up and -341.07 and -910.60 on the double pendulum. docs/stein-svpg.md compares it with svpg-table1.",
+         batch), or the paper's A2C (GAE lambda 1, gamma 0.99; the authors did not release it), Adam {}, grad J per \
+         sample with the median-heuristic bandwidth at scale 0.5, Glorot-uniform initialisation at output gain 1, \
+         rllab's whole-path sampler at {} samples per agent, {} agents x {} iterations (the released run: 16 x 5,000 \
+         x 1000; the paper says 5,000 samples give results similar to its 10,000). The paper figures are Table 1's \
+         (its REINFORCE row for `reinforce_returns`); the authors' notebook logs the seed-mean curve peak \
+         (`_curve_peak`) of its own runs of this code at 405.17 (SVPG) and 234.30 (Independent) on swing-up and \
+         -341.07 and -910.60 on the double pendulum. metrics.csv's `config` column indexes summary.json's \
+         `config.configs`. svpg-stated runs the settings as the paper states them; docs/stein-svpg.md compares the two.",
         scale.policy_lr,
         scale.envs_per_agent * 500,
         scale.agents,
         scale.iterations
     ));
+    out.notes.push(
+        "`_iters95` counts iterations of this run; Table 1's second figure (its 'episodes') is read \
+         here as iterations of the paper's 1000."
+            .into(),
+    );
     Ok(out)
 }
 
@@ -731,14 +741,14 @@ fn alpha_sweep(ctx: &RunCtx) -> Result<Outcome> {
         ("independent", Method::Independent, 10.0),
     ];
     let configs: Vec<String> = grid.iter().map(|g| g.0.to_string()).collect();
-    // alpha = 10 and Independent are svpg-table1's A2C swing-up cells of the same
+    // alpha = 10 and Independent are svpg-stated's A2C swing-up cells of the same
     // seed: `run_cell` depends on the config name only for its scratch folder.
     // When both experiments run in one sweep they are computed once.
     let same = [
         (
             "alpha10",
             SameAs {
-                experiment: "svpg-table1",
+                experiment: "svpg-stated",
                 call: 0,
                 config: "a2c_swingup_svpg",
             },
@@ -746,7 +756,7 @@ fn alpha_sweep(ctx: &RunCtx) -> Result<Outcome> {
         (
             "independent",
             SameAs {
-                experiment: "svpg-table1",
+                experiment: "svpg-stated",
                 call: 0,
                 config: "a2c_swingup_independent",
             },
@@ -956,7 +966,7 @@ mod tests {
                 .settings()
         };
         let base = setup(SWINGUP_BOX2D, Estimator::A2c, Method::Svpg, 10.0);
-        // svpg-alpha's alpha = 10 cell borrows svpg-table1's A2C SVPG swing-up
+        // svpg-alpha's alpha = 10 cell borrows svpg-stated's A2C SVPG swing-up
         // cell, so the two must record the same settings.
         assert_eq!(
             base,
