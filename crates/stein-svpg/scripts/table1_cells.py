@@ -4,7 +4,9 @@
 `c0-*-s*.json` cell in CELLS (for instance `docs/results/paper/svpg-table1/cells`)
 and prints, per configuration and seed, the best of the agents' deterministic
 test returns after training (the report's `*_best`), the best agent's training
-return at iterations 100, 200, ..., and, when OTHER_CELLS is given, the same
+return at iterations 100, 200, ..., then per configuration the mean over seeds,
+the seed-mean curve peak (the report's `*_curve_peak`) and each seed's highest
+best-agent training return; and, when OTHER_CELLS is given, the same
 cell's best test return there (for instance the reduced-model cells under
 `docs/results/probes/table1-swingup-reduced-model/cells`). Then the mean over
 the seeds found, per configuration, in both folders.
@@ -35,6 +37,23 @@ def every_100(best):
     return ", ".join("-" if v is None else f"{v:.0f}" for v in points)
 
 
+def curve_peak(runs):
+    """The authors' reading: the best agent's training return averaged over the
+    seeds at each iteration, its maximum and the first iteration (1-based)
+    within 5% of it, as the report's `*_curve_peak` and `*_curve_peak_iteration`."""
+    n = min(len(r) for r in runs)
+    mean = []
+    for i in range(n):
+        vals = [r[i] for r in runs if r[i] is not None]
+        mean.append(sum(vals) / len(vals) if len(vals) == len(runs) else None)
+    finite = [v for v in mean if v is not None]
+    if not finite:
+        return float("nan"), float("nan")
+    top = max(finite)
+    first = next(i for i, v in enumerate(mean) if v is not None and v >= top - 0.05 * abs(top))
+    return top, first + 1
+
+
 def main():
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
     task = sys.argv[sys.argv.index("--task") + 1] if "--task" in sys.argv else None
@@ -61,7 +80,10 @@ def main():
     for c in configs:
         seeds = sorted(s for (k, s) in cells if k == c)
         mean = sum(max(cells[(c, s)]["test"]) for s in seeds) / len(seeds)
-        line = f"{c}: mean best test {mean:.1f} over seeds {seeds}"
+        peak, at = curve_peak([cells[(c, s)]["best"] for s in seeds])
+        highest = ", ".join(f"{max(x for x in cells[(c, s)]['best'] if x is not None):.0f}" for s in seeds)
+        line = (f"{c}: mean best test {mean:.1f} over seeds {seeds}; seed-mean curve peak {peak:.1f} "
+                f"(iteration {at}); each seed's highest best-agent training return {highest}")
         both = [s for s in seeds if (c, s) in other]
         if both:
             m2 = sum(max(other[(c, s)]["test"]) for s in both) / len(both)

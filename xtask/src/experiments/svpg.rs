@@ -675,11 +675,11 @@ const RELEASED_QUICK: Scale = Scale {
 };
 
 /// svpg-table1: Table 1 with every setting of the authors' released REINFORCE
-/// code ([`Recipe::Released`], [`RELEASED`]), which is what Table 1's figures
-/// and the authors' logs come from: their REINFORCE
-/// ([`Estimator::ReinforceReturns`]), and the paper's A2C, whose code they did
-/// not release, under the same settings. Thresholds: Table 1's ordering, SVPG
-/// >= Independent >= Joint, on swing-up in both profiles and on the double
+/// code ([`Recipe::Released`], [`RELEASED`]), the code of the runs their
+/// plotting notebook logs: their REINFORCE ([`Estimator::ReinforceReturns`]),
+/// and the paper's A2C, whose code they did not release, under the same
+/// settings. Thresholds: Table 1's ordering (SVPG at least Independent, and
+/// Independent at least Joint) on swing-up in both profiles and on the double
 /// pendulum in the paper profile (issues 5 and 14).
 fn table1(ctx: &RunCtx) -> Result<Outcome> {
     let scale = ctx.profile.pick(RELEASED_QUICK, RELEASED);
