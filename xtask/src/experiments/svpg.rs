@@ -576,6 +576,11 @@ impl MethodGrid {
         out.files.push("curves_best.png".into());
         out.files.push("curves_mean.png".into());
         out.table = table;
+        out.notes.push(
+            "`_iters95` counts iterations of this run; Table 1's second figure (its 'episodes') is read \
+             here as iterations of the paper's 1000."
+                .into(),
+        );
         out.config(
             "configs",
             serde_json::Value::from(self.configs.iter().map(|c| c.as_str()).collect::<Vec<_>>()),
@@ -723,11 +728,6 @@ fn table1(ctx: &RunCtx) -> Result<Outcome> {
         scale.agents,
         scale.iterations
     ));
-    out.notes.push(
-        "`_iters95` counts iterations of this run; Table 1's second figure (its 'episodes') is read \
-         here as iterations of the paper's 1000."
-            .into(),
-    );
     Ok(out)
 }
 
