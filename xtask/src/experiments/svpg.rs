@@ -577,8 +577,9 @@ impl MethodGrid {
         out.files.push("curves_mean.png".into());
         out.table = table;
         out.notes.push(
-            "`_iters95` counts iterations of this run; Table 1's second figure (its 'episodes') is read \
-             here as iterations of the paper's 1000."
+            "metrics.csv's `config` column indexes summary.json's `config.configs`. Curves: the mean over \
+             seeds with a min-max band. `_iters95` counts iterations of this run; Table 1's second figure \
+             (its 'episodes') is read here as iterations of the paper's 1000."
                 .into(),
         );
         out.config(
@@ -586,6 +587,23 @@ impl MethodGrid {
             serde_json::Value::from(self.configs.iter().map(|c| c.as_str()).collect::<Vec<_>>()),
         );
         Ok(())
+    }
+
+    /// Table 1's ordering for every (estimator, task) pair of the grid, as
+    /// metrics; thresholds (SVPG >= Independent >= Joint) where `thresholded`
+    /// says so for the task.
+    fn push_ordering(&self, out: &mut Outcome, thresholded: impl Fn(Task) -> bool) {
+        for pair in self.grid.chunks(METHODS.len()) {
+            let (est, task, _) = pair[0];
+            let (above_independent, above_joint) = self.ordering(est, task);
+            if thresholded(task) {
+                out.metrics.push(above_independent.at_least(0.0, "issue 5"));
+                out.metrics.push(above_joint.at_least(0.0, "issue 14"));
+            } else {
+                out.metrics.push(above_independent);
+                out.metrics.push(above_joint);
+            }
+        }
     }
 
     /// Table 1's ordering as two differences of mean best test returns,
@@ -634,18 +652,13 @@ fn stated(ctx: &RunCtx) -> Result<Outcome> {
     let grid = MethodGrid::run(ctx, &pairs, scale, Recipe::Paper)?;
     let mut out = Outcome::default();
     grid.report(ctx, &mut out)?;
-    for &(est, task) in &pairs {
-        let (above_independent, above_joint) = grid.ordering(est, task);
-        out.metrics.push(above_independent);
-        out.metrics.push(above_joint);
-    }
+    grid.push_ordering(&mut out, |_| false);
     scale.config(&mut out);
     out.config("alpha", 10.0);
     out.notes.push(format!(
         "The paper's settings as stated: stein-pg's A2C (GAE lambda 1, gamma 0.99) or REINFORCE with a critic \
          baseline, grad J at the trajectory return's scale, orthogonal initialisation with the actor's output gain \
-         0.01, fresh 500-step episodes. metrics.csv's `config` column indexes summary.json's `config.configs`. \
-         The {} profile runs {} agents x {} samples per agent x {} iterations (paper: 16 x 10,000 x 1000) at \
+         0.01, fresh 500-step episodes. The {} profile runs {} agents x {} samples per agent x {} iterations (paper: 16 x 10,000 x 1000) at \
          Adam {}.",
         ctx.profile.name(),
         scale.agents,
@@ -699,18 +712,11 @@ fn table1(ctx: &RunCtx) -> Result<Outcome> {
     let grid = MethodGrid::run(ctx, &pairs, scale, Recipe::Released)?;
     let mut out = Outcome::default();
     grid.report(ctx, &mut out)?;
-    for (est, task) in pairs {
-        let (above_independent, above_joint) = grid.ordering(est, task);
-        // In the quick profile no agent has left the double pendulum's
-        // initial plateau, so its ordering there is reported only.
-        if task.key == SWINGUP_BOX2D.key || ctx.profile == crate::sweep::Profile::Paper {
-            out.metrics.push(above_independent.at_least(0.0, "issue 5"));
-            out.metrics.push(above_joint.at_least(0.0, "issue 14"));
-        } else {
-            out.metrics.push(above_independent);
-            out.metrics.push(above_joint);
-        }
-    }
+    // In the quick profile no agent has left the double pendulum's initial
+    // plateau, so its ordering there is reported only.
+    grid.push_ordering(&mut out, |task| {
+        task.key == SWINGUP_BOX2D.key || ctx.profile == crate::sweep::Profile::Paper
+    });
     scale.config(&mut out);
     out.config("alpha", 10.0);
     out.notes.push(format!(
@@ -721,8 +727,7 @@ fn table1(ctx: &RunCtx) -> Result<Outcome> {
          x 1000; the paper says 5,000 samples give results similar to its 10,000). The paper figures are Table 1's \
          (its REINFORCE row for `reinforce_returns`); the authors' notebook logs the seed-mean curve peak \
          (`_curve_peak`) of its own runs of this code at 405.17 (SVPG) and 234.30 (Independent) on swing-up and \
-         -341.07 and -910.60 on the double pendulum. metrics.csv's `config` column indexes summary.json's \
-         `config.configs`. svpg-stated runs the settings as the paper states them; docs/stein-svpg.md compares the two.",
+         -341.07 and -910.60 on the double pendulum. svpg-stated runs the settings as the paper states them; docs/stein-svpg.md compares the two.",
         scale.policy_lr,
         scale.envs_per_agent * 500,
         scale.agents,
