@@ -216,6 +216,62 @@ impl Cell {
             .position(|r| r.is_some_and(|r| r >= target))
             .map(|i| i + 1)
     }
+
+    /// Where the paper's learning curve (Fig. 2: the best agent's training
+    /// return per iteration) ends: its mean over the last [`FINAL_WINDOW`]
+    /// iterations with a finished episode; NaN when there is none.
+    fn final_return(&self) -> f64 {
+        let tail: Vec<f64> = self
+            .best
+            .iter()
+            .rev()
+            .take(FINAL_WINDOW)
+            .flatten()
+            .copied()
+            .collect();
+        finite_mean(&tail)
+    }
+}
+
+/// Iterations averaged by [`Cell::final_return`]: enough to average out one
+/// iteration's sampling noise, few enough to stay at the curve's end.
+const FINAL_WINDOW: usize = 10;
+
+/// A per-cell figure by which two methods are ordered.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Statistic {
+    /// Table 1's: the best of the agents' deterministic test returns after
+    /// training.
+    BestTest,
+    /// The best agent's training return at the end of the run
+    /// ([`Cell::final_return`]).
+    FinalReturn,
+}
+
+impl Statistic {
+    fn of(self, cell: &Cell) -> f64 {
+        match self {
+            Statistic::BestTest => cell.best_test(),
+            Statistic::FinalReturn => cell.final_return(),
+        }
+    }
+
+    /// The infix of its ordering metrics' keys.
+    fn key(self) -> &'static str {
+        match self {
+            Statistic::BestTest => "",
+            Statistic::FinalReturn => "final_",
+        }
+    }
+
+    fn about(self) -> String {
+        match self {
+            Statistic::BestTest => "best test return".into(),
+            Statistic::FinalReturn => {
+                format!("best agent's training return over the last {FINAL_WINDOW} iterations")
+            }
+        }
+    }
 }
 
 /// A curve's maximum (NaN points skipped) and the first iteration (1-based)
@@ -386,8 +442,9 @@ fn train<E: PolicyGradient>(
     Ok(Cell { best, mean, test })
 }
 
-/// Mean over seeds of a per-cell figure, skipping NaN (a seed that never got
-/// there); NaN if every seed is NaN.
+/// Mean of the finite values (a per-cell figure over seeds, or a curve's
+/// points), skipping NaN (a seed that never got there, an iteration without a
+/// finished episode); NaN if every value is NaN.
 fn finite_mean(v: &[f64]) -> f64 {
     let f: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
     if f.is_empty() {
@@ -470,19 +527,12 @@ impl MethodGrid {
         })
     }
 
-    /// The mean over seeds of the best test return of `est` x `task` x `method`.
-    fn mean_best(&self, est: Estimator, task: Task, method: Method) -> f64 {
+    /// The mean over seeds of `stat` of `est` x `task` x `method`.
+    fn mean_of(&self, stat: Statistic, est: Estimator, task: Task, method: Method) -> f64 {
         self.grid
             .iter()
             .position(|&(e, t, m)| e == est && t.key == task.key && m == method)
-            .map(|i| {
-                finite_mean(
-                    &self.cells[i]
-                        .iter()
-                        .map(Cell::best_test)
-                        .collect::<Vec<_>>(),
-                )
-            })
+            .map(|i| finite_mean(&self.cells[i].iter().map(|c| stat.of(c)).collect::<Vec<_>>()))
             .unwrap_or(f64::NAN)
     }
 
@@ -535,6 +585,14 @@ impl MethodGrid {
                 )
                 .paper(paper_iters),
             );
+            let finals: Vec<f64> = runs.iter().map(Cell::final_return).collect();
+            out.metrics.push(Metric::over_seeds(
+                &format!("{config}_final_return"),
+                &finals,
+                &format!(
+                    "the best agent's training return averaged over the last {FINAL_WINDOW} iterations (the end of the learning curve), mean over seeds"
+                ),
+            ));
             let (curve_peak, curve_peak_iteration) = seed_mean_peak(runs);
             out.metrics.push(
                 Metric::new(
@@ -589,47 +647,48 @@ impl MethodGrid {
         Ok(())
     }
 
-    /// Table 1's ordering for every (estimator, task) pair of the grid, as
-    /// metrics; thresholds (SVPG >= Independent >= Joint) where `thresholded`
-    /// says so for the task.
-    fn push_ordering(&self, out: &mut Outcome, thresholded: impl Fn(Task) -> bool) {
-        for pair in self.grid.chunks(METHODS.len()) {
-            let (est, task, _) = pair[0];
-            let (above_independent, above_joint) = self.ordering(est, task);
-            if thresholded(task) {
-                out.metrics.push(above_independent.at_least(0.0, "issue 5"));
-                out.metrics.push(above_joint.at_least(0.0, "issue 14"));
-            } else {
-                out.metrics.push(above_independent);
-                out.metrics.push(above_joint);
+    /// Table 1's ordering for every (estimator, task) pair of the grid and
+    /// both statistics, as metrics; thresholds (SVPG >= Independent >= Joint)
+    /// where `thresholded` says so for the task and statistic.
+    fn push_ordering(&self, out: &mut Outcome, thresholded: impl Fn(Task, Statistic) -> bool) {
+        for stat in [Statistic::BestTest, Statistic::FinalReturn] {
+            for pair in self.grid.chunks(METHODS.len()) {
+                let (est, task, _) = pair[0];
+                let (above_independent, above_joint) = self.ordering(stat, est, task);
+                if thresholded(task, stat) {
+                    out.metrics.push(above_independent.at_least(0.0, "issue 5"));
+                    out.metrics.push(above_joint.at_least(0.0, "issue 14"));
+                } else {
+                    out.metrics.push(above_independent);
+                    out.metrics.push(above_joint);
+                }
             }
         }
     }
 
-    /// Table 1's ordering as two differences of mean best test returns,
+    /// Table 1's ordering as two differences of means over seeds of `stat`,
     /// SVPG - Independent and Independent - Joint.
-    fn ordering(&self, est: Estimator, task: Task) -> (Metric, Metric) {
-        let (svpg, independent, joint) = (
-            self.mean_best(est, task, Method::Svpg),
-            self.mean_best(est, task, Method::Independent),
-            self.mean_best(est, task, Method::Joint),
-        );
+    fn ordering(&self, stat: Statistic, est: Estimator, task: Task) -> (Metric, Metric) {
+        let [svpg, independent, joint] = [Method::Svpg, Method::Independent, Method::Joint]
+            .map(|m| self.mean_of(stat, est, task, m));
+        let key = |pair: &str| format!("{}_{}_{}{pair}", est.key(), task.key, stat.key());
+        let about = |a: &str, b: &str| {
+            format!(
+                "{a}'s {} minus {b}'s on {} (means over seeds)",
+                stat.about(),
+                task.env
+            )
+        };
         (
             Metric::new(
-                &format!("{}_{}_svpg_minus_independent", est.key(), task.key),
+                &key("svpg_minus_independent"),
                 svpg - independent,
-                &format!(
-                    "SVPG's best test return minus Independent's on {} (means over seeds)",
-                    task.env
-                ),
+                &about("SVPG", "Independent"),
             ),
             Metric::new(
-                &format!("{}_{}_independent_minus_joint", est.key(), task.key),
+                &key("independent_minus_joint"),
                 independent - joint,
-                &format!(
-                    "Independent's best test return minus Joint's on {} (means over seeds)",
-                    task.env
-                ),
+                &about("Independent", "Joint"),
             ),
         )
     }
@@ -652,7 +711,7 @@ fn stated(ctx: &RunCtx) -> Result<Outcome> {
     let grid = MethodGrid::run(ctx, &pairs, scale, Recipe::Paper)?;
     let mut out = Outcome::default();
     grid.report(ctx, &mut out)?;
-    grid.push_ordering(&mut out, |_| false);
+    grid.push_ordering(&mut out, |_, _| false);
     scale.config(&mut out);
     out.config("alpha", 10.0);
     out.notes.push(format!(
@@ -681,14 +740,15 @@ const RELEASED: Scale = Scale {
 };
 
 /// svpg-table1's quick profile: the released run with its 16 agents, networks,
-/// step and sampler, at a fifth of its samples (1,000 per agent) and 80 of its
-/// 1000 iterations. None of its agents balance by then; what it keeps of Table 1
-/// is the ordering in the first iterations (docs/stein-svpg.md).
+/// step, sampler and 10 test episodes, at a fifth of its samples (1,000 per
+/// agent) and 160 of its 1000 iterations. None of its agents balance by then;
+/// what it keeps of Table 1 is the ordering of the learning curves in the
+/// first iterations (docs/stein-svpg.md).
 const RELEASED_QUICK: Scale = Scale {
     agents: 16,
     envs_per_agent: 2,
-    iterations: 80,
-    test_episodes: 3,
+    iterations: 160,
+    test_episodes: 10,
     policy_lr: 5e-3,
 };
 
@@ -697,8 +757,9 @@ const RELEASED_QUICK: Scale = Scale {
 /// plotting notebook logs: their REINFORCE ([`Estimator::ReinforceReturns`]),
 /// and the paper's A2C, whose code they did not release, under the same
 /// settings. Thresholds: Table 1's ordering (SVPG at least Independent, and
-/// Independent at least Joint) on swing-up in both profiles and on the double
-/// pendulum in the paper profile (issues 5 and 14).
+/// Independent at least Joint) by best test return on both tasks in the paper
+/// profile, and by the learning curves' end ([`Statistic::FinalReturn`]) on
+/// swing-up in the quick profile (issues 5 and 14).
 fn table1(ctx: &RunCtx) -> Result<Outcome> {
     let scale = ctx.profile.pick(RELEASED_QUICK, RELEASED);
     // The released code runs rllab's Box2D cart-pole, in both profiles.
@@ -712,10 +773,15 @@ fn table1(ctx: &RunCtx) -> Result<Outcome> {
     let grid = MethodGrid::run(ctx, &pairs, scale, Recipe::Released)?;
     let mut out = Outcome::default();
     grid.report(ctx, &mut out)?;
-    // In the quick profile no agent has left the double pendulum's initial
-    // plateau, so its ordering there is reported only.
-    grid.push_ordering(&mut out, |task| {
-        task.key == SWINGUP_BOX2D.key || ctx.profile == crate::sweep::Profile::Paper
+    // The paper profile is held to Table 1's statistic on both tasks. The
+    // quick profile is held to the learning curves' ordering on swing-up, the
+    // task its scale was chosen on: there the deterministic test of the final
+    // policies is noise-dominated at 160 iterations, the curves are not
+    // (docs/stein-svpg.md). The rest is reported.
+    let paper = ctx.profile == crate::sweep::Profile::Paper;
+    grid.push_ordering(&mut out, |task, stat| match stat {
+        Statistic::BestTest => paper,
+        Statistic::FinalReturn => !paper && task.key == SWINGUP_BOX2D.key,
     });
     scale.config(&mut out);
     out.config("alpha", 10.0);
@@ -933,6 +999,20 @@ mod tests {
         assert_eq!(cell(&[1.0, 5.0, 9.0]).iterations_to(5.0), Some(2));
         assert_eq!(cell(&[1.0, 5.0, 9.0]).iterations_to(10.0), None);
         assert_eq!(cell(&[0.0]).best_test(), 3.0);
+    }
+
+    #[test]
+    fn the_final_return_averages_the_last_iterations_with_an_episode() {
+        // 12 iterations: the last 10 are 3..=12, of which iteration 5 has no
+        // finished episode, so the mean is over the other 9.
+        let mut best: Vec<f64> = (1..=12).map(f64::from).collect();
+        best[4] = f64::NAN;
+        let expected = (3..=12).filter(|&i| i != 5).sum::<i32>() as f64 / 9.0;
+        assert_eq!(cell(&best).final_return(), expected);
+        assert_eq!(cell(&[7.0, 9.0]).final_return(), 8.0);
+        assert!(cell(&[f64::NAN]).final_return().is_nan());
+        assert_eq!(Statistic::FinalReturn.of(&cell(&[7.0, 9.0])), 8.0);
+        assert_eq!(Statistic::BestTest.of(&cell(&[7.0, 9.0])), 3.0);
     }
 
     #[test]
