@@ -785,6 +785,13 @@ fn table1(ctx: &RunCtx) -> Result<Outcome> {
     });
     scale.config(&mut out);
     out.config("alpha", 10.0);
+    out.notes.push(
+        "Thresholds: Table 1's ordering, SVPG >= Independent >= Joint, by best test return (`*_svpg_minus_independent`, \
+         `*_independent_minus_joint`) on both tasks in the paper profile; by the end of the learning curve \
+         (`*_final_svpg_minus_independent`, `*_final_independent_minus_joint`) on swing-up in the quick profile, where \
+         the test of the final policies is noise-dominated (docs/stein-svpg.md). The other orderings are reported."
+            .into(),
+    );
     out.notes.push(format!(
         "The released code's settings: its REINFORCE without a critic (discounted returns standardised over the \
          batch), or the paper's A2C (GAE lambda 1, gamma 0.99; the authors did not release it), Adam {}, grad J per \
