@@ -1,9 +1,9 @@
-"""How robustly a set of svpg-table1 cells shows Table 1's ordering on swing-up.
+"""How robustly a set of svpg-table1 or svpg-stated cells shows Table 1's ordering on swing-up.
 
 `python3 table1_orderings.py CELLS [--at 20,40,80]` reads every
 `c0-{estimator}_swingup_{method}-s{seed}.json` cell in CELLS (for instance
-`docs/results/paper/svpg-table1/cells`, or `DIR/svpg-table1/cells` of a quick
-run over many seeds) and prints, per estimator and for both statistics the
+`docs/results/paper/svpg-table1/cells`, or `DIR/svpg-table1/cells` or
+`DIR/svpg-stated/cells` of a quick run over many seeds) and prints, per estimator and for both statistics the
 report orders by (the best test return, `*_best`, and the best agent's training
 return over the last 10 iterations, `*_final_return`):
 
@@ -16,11 +16,11 @@ agent's training return minus Independent's per seed, and how many three-seed
 subsets have a non-negative mean of that difference.
 """
 import itertools
-import json
-import pathlib
 import re
 import statistics
 import sys
+
+import table1_cells
 
 METHODS = ("joint", "independent", "svpg")
 FINAL_WINDOW = 10  # as `FINAL_WINDOW` in xtask/src/experiments/svpg.rs
@@ -29,11 +29,10 @@ FINAL_WINDOW = 10  # as `FINAL_WINDOW` in xtask/src/experiments/svpg.rs
 def load(folder):
     """{estimator: {method: {seed: cell value}}} for the swing-up cells."""
     cells = {}
-    for p in sorted(pathlib.Path(folder).glob("c0-*_swingup_*-s*.json")):
-        m = re.fullmatch(r"c0-(.+)_swingup_(joint|independent|svpg)-s(\d+)\.json", p.name)
+    for (config, seed), value in table1_cells.load(folder).items():
+        m = re.fullmatch(r"(.+)_swingup_(joint|independent|svpg)", config)
         if m:
-            value = json.loads(p.read_text())["value"]
-            cells.setdefault(m.group(1), {}).setdefault(m.group(2), {})[int(m.group(3))] = value
+            cells.setdefault(m.group(1), {}).setdefault(m.group(2), {})[seed] = value
     return cells
 
 

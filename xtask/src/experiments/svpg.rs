@@ -219,7 +219,8 @@ impl Cell {
 
     /// Where the paper's learning curve (Fig. 2: the best agent's training
     /// return per iteration) ends: its mean over the last [`FINAL_WINDOW`]
-    /// iterations with a finished episode; NaN when there is none.
+    /// iterations, skipping those without a finished episode; NaN when none
+    /// of them has one.
     fn final_return(&self) -> f64 {
         let tail: Vec<f64> = self
             .best
