@@ -120,6 +120,16 @@ impl Rollout {
         self.weights = Some(weights);
     }
 
+    /// The samples that carry weight in the estimators' means, all particles
+    /// together: every row without [`Rollout::weights`], else the rows of
+    /// nonzero weight.
+    pub fn weighted_samples(&self) -> usize {
+        match &self.weights {
+            Some(w) => w.iter().filter(|&&w| w != 0.0).count(),
+            None => self.steps * self.num_copies(),
+        }
+    }
+
     /// Rows per particle `T * E`.
     pub fn rows_per_particle(&self) -> usize {
         self.steps * self.envs_per_particle

@@ -34,9 +34,8 @@ fn run() -> stein_sidp::Result<Svpg<stein_pg::ValidA2cParams, JsRepulsion>> {
 fn reproducible(h: &[IterationStats]) -> Vec<Vec<u64>> {
     h.iter()
         .map(|s| {
-            let mut row = s.to_row();
-            row[13] = 0.0; // sps
-            row.iter().map(|v| v.to_bits()).collect()
+            let s = IterationStats { sps: 0.0, ..s.clone() };
+            s.to_row().iter().map(|v| v.to_bits()).collect()
         })
         .collect()
 }

@@ -21,8 +21,9 @@
 //!    [`Objective`]); Independent's `phi_i = grad J(theta_i)`; Joint's the
 //!    same with one agent;
 //! 6. Adam ascent on `phi`, Adam descent on the critic loss;
-//! 7. metrics: every particle's return, best and mean agent, bandwidth, mean
-//!    off-diagonal kernel value, SPS.
+//! 7. metrics: every particle's return, best and mean agent, the samples
+//!    that carried weight in the loss, bandwidth, mean off-diagonal kernel
+//!    value, SPS.
 
 use std::path::Path;
 use std::time::Instant;
@@ -107,6 +108,10 @@ pub struct IterationStats {
     pub mean_return: f64,
     /// Episodes that ended this iteration.
     pub episodes: usize,
+    /// Samples that carry weight in this iteration's loss, summed over the
+    /// agents (what a baseline's budget is measured by: the env steps of
+    /// samples weighted out by the sampler are not counted).
+    pub samples: usize,
     /// Kernel bandwidth and mean off-diagonal kernel value (NaN and 0 without a
     /// kernel: Independent, Joint).
     pub bandwidth: f64,
@@ -292,10 +297,12 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
         let mut rollout = self
             .collector
             .collect(&self.agent, p.num_steps, &mut self.rng)?;
-        match p.sampling {
-            Sampling::CompletePaths => rollout.keep_first_episodes(),
-            Sampling::WholePaths { min_samples } => rollout.keep_first_episodes_until(min_samples),
-            Sampling::FreshEpisodes | Sampling::Continuing => {}
+        match (p.sampling, self.params.budget().whole_path_samples) {
+            (Sampling::CompletePaths, _) => rollout.keep_first_episodes(),
+            (Sampling::WholePaths { .. }, Some(per_agent)) => {
+                rollout.keep_first_episodes_until(per_agent)
+            }
+            _ => {}
         }
         let mut times = StepTimes {
             rollout: self.collector.last_times(),
@@ -419,6 +426,7 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
             best_return,
             mean_return,
             episodes: rollout.episodes.len(),
+            samples: rollout.weighted_samples(),
             bandwidth,
             mean_kernel,
             policy_loss: acc.policy_loss / c,

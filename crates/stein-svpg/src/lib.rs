@@ -28,7 +28,7 @@ pub mod repulsion;
 pub use algorithm::{prior_score, svpg_direction, IterationStats, StepTimes, Svpg};
 pub use error::{Result, SvpgError};
 pub use metrics::IterationCsv;
-pub use params::{Method, Objective, Prior, Sampling, SvpgParams, ValidSvpgParams};
+pub use params::{Method, Objective, Prior, SampleBudget, Sampling, SvpgParams, ValidSvpgParams};
 pub use repulsion::{KernelRepulsion, NoInteraction, Repulsion, RepulsionInput, RepulsionTerms};
 
 /// The README's example, compiled (and run) as a doctest.

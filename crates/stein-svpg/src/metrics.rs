@@ -10,10 +10,10 @@ use crate::error::{Result, SvpgError};
 
 /// Columns before the per-particle returns `return_0 .. return_{n-1}`.
 pub const COLUMNS: &str = "iteration,global_step,alpha,best_return,mean_return,episodes,\
-bandwidth,mean_kernel,policy_loss,value_loss,entropy,grad_norm,phi_norm,SPS";
+samples,bandwidth,mean_kernel,policy_loss,value_loss,entropy,grad_norm,phi_norm,SPS";
 
 /// Numbers of [`IterationStats`] before the returns, in [`COLUMNS`]' order.
-const FIXED: usize = 14;
+const FIXED: usize = 15;
 
 impl IterationStats {
     /// The stats as one row of numbers in [`COLUMNS`]' order followed by the
@@ -26,6 +26,7 @@ impl IterationStats {
             self.best_return,
             self.mean_return,
             self.episodes as f64,
+            self.samples as f64,
             self.bandwidth,
             self.mean_kernel,
             self.policy_loss,
@@ -66,14 +67,15 @@ impl IterationStats {
             best_return: row[3],
             mean_return: row[4],
             episodes: count(row[5], "episodes")?,
-            bandwidth: row[6],
-            mean_kernel: row[7],
-            policy_loss: row[8],
-            value_loss: row[9],
-            entropy: row[10],
-            grad_norm: row[11],
-            phi_norm: row[12],
-            sps: row[13],
+            samples: count(row[6], "samples")?,
+            bandwidth: row[7],
+            mean_kernel: row[8],
+            policy_loss: row[9],
+            value_loss: row[10],
+            entropy: row[11],
+            grad_norm: row[12],
+            phi_norm: row[13],
+            sps: row[14],
             returns: row[FIXED..].to_vec(),
         })
     }

@@ -83,6 +83,8 @@ pub enum Sampling {
     /// paths one after another until the batch is full. Give it more copies
     /// (`num_envs`) than `min_samples` needs when no episode ends early, so
     /// that an agent whose episodes end early still fills its batch.
+    /// `min_samples` is per particle, like `num_envs`: Joint's one agent fills
+    /// `num_particles` times as many ([`ValidSvpgParams::budget`]).
     WholePaths { min_samples: usize },
     /// Env copies run on across iterations (A2C-style n-step rollouts of
     /// `num_steps` steps). Episodes in progress live inside the envs, which do
@@ -266,24 +268,57 @@ impl ValidSvpgParams {
         &self.0
     }
 
+    /// What each agent of the ensemble samples per iteration: the one rule
+    /// for a method's sample budget. The per-particle settings (`num_envs`,
+    /// `WholePaths`' `min_samples`) describe one of the paper's `n` agents;
+    /// Joint's one agent stands for all `n`, so each of its per-agent
+    /// figures is `n` times one particle's (the SVPG authors' Joint is one
+    /// policy on `batch_size * num_of_agents` samples). So under every
+    /// sampler the samples that carry weight in Joint's loss equal the sum
+    /// over Independent's and SVPG's agents (up to where whole paths end).
+    pub fn budget(&self) -> SampleBudget {
+        let p = &self.0;
+        let stands_for = match p.method {
+            Method::Joint => p.num_particles,
+            Method::Svpg | Method::Independent => 1,
+        };
+        SampleBudget {
+            agents: p.num_particles / stands_for,
+            envs_per_agent: p.num_envs * stands_for,
+            steps: p.num_steps,
+            whole_path_samples: match p.sampling {
+                Sampling::WholePaths { min_samples } => Some(min_samples * stands_for),
+                _ => None,
+            },
+        }
+    }
+
     /// Agents in the ensemble: 1 for Joint, else `num_particles`.
     pub fn agents(&self) -> usize {
-        match self.0.method {
-            Method::Joint => 1,
-            _ => self.0.num_particles,
-        }
+        self.budget().agents
     }
 
     /// Env copies per agent: Joint's one agent gets every particle's copies.
     pub fn envs_per_agent(&self) -> usize {
-        match self.0.method {
-            Method::Joint => self.0.num_envs * self.0.num_particles,
-            _ => self.0.num_envs,
-        }
+        self.budget().envs_per_agent
     }
 
     /// Env steps per iteration (the same for all three methods).
     pub fn steps_per_iteration(&self) -> usize {
         self.0.num_particles * self.0.num_envs * self.0.num_steps
     }
+}
+
+/// Each ensemble agent's samples per iteration ([`ValidSvpgParams::budget`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SampleBudget {
+    /// Agents in the ensemble: 1 for Joint, else `num_particles`.
+    pub agents: usize,
+    /// Env copies per agent, each run for `steps` steps.
+    pub envs_per_agent: usize,
+    pub steps: usize,
+    /// Under [`Sampling::WholePaths`], the samples each agent's whole paths
+    /// fill before the batch is closed (the last path runs to its end);
+    /// `None` under the other samplers, where every kept path counts.
+    pub whole_path_samples: Option<usize>,
 }

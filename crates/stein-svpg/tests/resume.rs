@@ -21,9 +21,8 @@ fn a2c() -> stein_pg::ValidA2cParams {
 fn reproducible(h: &[IterationStats]) -> Vec<Vec<u64>> {
     h.iter()
         .map(|s| {
-            let mut row = s.to_row();
-            row[13] = 0.0; // sps
-            row.iter().map(|v| v.to_bits()).collect()
+            let s = IterationStats { sps: 0.0, ..s.clone() };
+            s.to_row().iter().map(|v| v.to_bits()).collect()
         })
         .collect()
 }

@@ -6,7 +6,7 @@ use std::time::Instant;
 use stein_kernels::{Bandwidth, MedianHeuristic, Rbf};
 use stein_ops::Schedule;
 use stein_pg::{A2cParams, ReinforceParams};
-use stein_svpg::{KernelRepulsion, Method, Objective, Svpg, SvpgParams};
+use stein_svpg::{KernelRepulsion, Method, Objective, Sampling, Svpg, SvpgParams};
 
 fn bits(v: &[f64]) -> Vec<u64> {
     v.iter().map(|x| x.to_bits()).collect()
@@ -168,6 +168,52 @@ fn baselines_share_the_budget() {
         assert_eq!(s.agent().n(), agents);
         assert_eq!(stats.returns.len(), agents);
         assert_eq!(stats.bandwidth.is_finite(), method == Method::Svpg);
+    }
+}
+
+/// The baselines' budget rule: under every sampler, the samples that carry
+/// weight in Joint's loss equal the sum over Independent's and SVPG's agents
+/// (the SVPG authors' Joint is one policy on `batch_size * num_of_agents`
+/// samples). Pendulum-v1 never terminates and its 200-step limit lies beyond
+/// the 20 steps run, so every path has the same length and whole-path batches
+/// of 40 samples hold exactly two paths: the counts are equal, not only
+/// close, whatever the policies do.
+#[test]
+fn baselines_weigh_the_same_samples_in_their_losses() {
+    let reinforce = ReinforceParams::default().check().unwrap();
+    for sampling in [
+        Sampling::FreshEpisodes,
+        Sampling::CompletePaths,
+        Sampling::WholePaths { min_samples: 40 },
+        Sampling::Continuing,
+    ] {
+        let counts: Vec<usize> = [Method::Svpg, Method::Independent, Method::Joint]
+            .into_iter()
+            .map(|method| {
+                let params = SvpgParams {
+                    method,
+                    num_envs: 4,
+                    num_steps: 20,
+                    sampling,
+                    ..SvpgParams::small()
+                }
+                .check()
+                .unwrap();
+                let mut s = Svpg::new("Pendulum-v1", &params, reinforce.clone(), 3).unwrap();
+                s.step().unwrap().samples
+            })
+            .collect();
+        let expected = match sampling {
+            // 4 agents x 2 whole paths of 20 steps.
+            Sampling::WholePaths { .. } => 4 * 40,
+            // 4 agents x 4 copies x 20 steps, all of them.
+            _ => 4 * 4 * 20,
+        };
+        assert_eq!(
+            counts,
+            vec![expected; 3],
+            "{sampling:?}: loss-weighted samples of SVPG, Independent, Joint"
+        );
     }
 }
 

@@ -16,7 +16,7 @@ use stein_ops::Schedule;
 use stein_pg::{
     A2cParams, PolicyGradient, ReinforceParams, ValidA2cParams, ValidReinforceParams, WeightInit,
 };
-use stein_svpg::{Method, Svpg, SvpgParams, ValidSvpgParams};
+use stein_svpg::{Method, SampleBudget, Svpg, SvpgParams, ValidSvpgParams};
 
 /// The experiments of this family.
 pub fn experiments() -> Vec<Experiment> {
@@ -315,12 +315,18 @@ enum EstimatorSetup {
 
 /// Everything a cell's numbers depend on besides its seed. Its `Debug` text is
 /// stored with the cell ([`GridOptions::settings`]), so that a change of any of
-/// it makes `--resume` compute the cell again rather than reuse it.
+/// it makes `--resume` compute the cell again rather than reuse it. `budget`
+/// is derived from `params`, and recorded beside them because it is what
+/// the library makes of them: a change of that rule under the same settings
+/// (Joint's whole-path budget once covered one particle's samples) must not
+/// leave a cell looking current.
 #[derive(Debug, Clone)]
 struct CellSetup {
     task: Task,
     estimator: EstimatorSetup,
     params: ValidSvpgParams,
+    #[expect(dead_code, reason = "recorded through the Debug text only")]
+    budget: SampleBudget,
     scale: Scale,
 }
 
@@ -371,10 +377,12 @@ impl CellSetup {
                 .map_err(pg_err)?,
             ),
         };
+        let params = params.check().map_err(svpg_err)?;
         Ok(CellSetup {
             task,
             estimator,
-            params: params.check().map_err(svpg_err)?,
+            budget: params.budget(),
+            params,
             scale,
         })
     }
@@ -1104,6 +1112,27 @@ mod tests {
             p.sampling,
             stein_svpg::Sampling::WholePaths { min_samples: 5000 }
         );
+        assert_eq!(
+            setup.budget.whole_path_samples,
+            Some(5000),
+            "one agent's whole paths"
+        );
+        // Joint's one policy fills every agent's share: 16 x 5,000 samples
+        // (the released code's `batch_size * num_of_agents`), from all 16
+        // agents' copies.
+        let joint = CellSetup::new(
+            SWINGUP_BOX2D,
+            Estimator::ReinforceReturns,
+            Method::Joint,
+            10.0,
+            RELEASED,
+            Recipe::Released,
+        )
+        .unwrap();
+        assert_eq!(joint.budget.agents, 1);
+        assert_eq!(joint.budget.envs_per_agent, 16 * 20);
+        assert_eq!(joint.budget.whole_path_samples, Some(80_000));
+        assert_ne!(joint.settings(), setup.settings());
         assert_eq!(p.agent.weight_init, WeightInit::GlorotUniform);
         assert_eq!(p.agent.actor_output_gain, 1.0);
         assert_eq!(p.policy_adam.lr, 5e-3);
