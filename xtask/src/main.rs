@@ -58,6 +58,12 @@ enum Command {
         /// Discard the chosen experiments' stored cells in --out and start over.
         #[arg(long)]
         fresh: bool,
+        /// With --resume: write the settings the experiments record now into
+        /// their stored cells that were written before cells kept settings
+        /// (values untouched). Only after one such cell, computed again, came
+        /// out identical (docs/reproduce.md).
+        #[arg(long, requires = "resume")]
+        record_settings: bool,
         /// Run only shard K of N (1 <= K <= N) of the cells and write cells only;
         /// join the shards' folders with `cargo xtask merge`.
         #[arg(long, value_name = "K/N")]
@@ -281,6 +287,7 @@ struct ReproduceArgs<'a> {
     config: Option<&'a Path>,
     resume: bool,
     fresh: bool,
+    record_settings: bool,
     shard: Option<&'a str>,
     strict: bool,
 }
@@ -363,6 +370,7 @@ fn reproduce(a: ReproduceArgs) -> Result<()> {
         seeds,
         out: a.out.to_path_buf(),
         policy: shard.map_or(Policy::All, Policy::Shard),
+        record_settings: a.record_settings,
         provenance: report::Provenance { commit, command },
     })?;
     if let Some(s) = shard {
@@ -485,6 +493,7 @@ fn merge(dirs: &[PathBuf], out: &Path, strict: bool) -> Result<()> {
         seeds: first.seeds.clone(),
         out: out.to_path_buf(),
         policy: Policy::LoadOnly,
+        record_settings: false,
         provenance: report::Provenance {
             commit,
             command: first.command.clone(),
@@ -566,6 +575,7 @@ fn main() -> ExitCode {
             config,
             resume,
             fresh,
+            record_settings,
             shard,
             strict,
         } => reproduce(ReproduceArgs {
@@ -576,6 +586,7 @@ fn main() -> ExitCode {
             config: config.as_deref(),
             resume: *resume,
             fresh: *fresh,
+            record_settings: *record_settings,
             shard: shard.as_deref(),
             strict: *strict,
         }),

@@ -164,6 +164,8 @@ struct Cells {
     /// `DIR/NAME/work`: per-cell scratch folders (checkpoints).
     work: PathBuf,
     policy: Policy,
+    /// [`Sweep::record_settings`].
+    record_settings: bool,
     /// The number of `over_*` calls begun so far.
     calls: AtomicUsize,
     computed: AtomicUsize,
@@ -551,7 +553,7 @@ impl RunCtx {
         let may_wait = rayon::current_thread_index().is_none();
         let mut slots: Vec<Option<T>> = Vec::with_capacity(keys.len());
         let mut sources = Vec::with_capacity(keys.len());
-        let mut unrecorded = 0;
+        let (mut unrecorded, mut recorded) = (0, 0);
         for (i, (config, seed)) in keys.iter().enumerate() {
             let stem = cell_stem(call, config, *seed);
             let path = self.cell_path(call, config, *seed);
@@ -574,9 +576,17 @@ impl RunCtx {
                         );
                     }
                     Ok((stored, v)) => {
-                        if settings.is_some() && stored.is_none() {
-                            unrecorded += 1;
-                        }
+                        let v = match (settings, stored) {
+                            (Some(s), None) if cells.record_settings => {
+                                recorded += 1;
+                                self.store(call, config, *seed, Some(s), v)?
+                            }
+                            (Some(_), None) => {
+                                unrecorded += 1;
+                                v
+                            }
+                            _ => v,
+                        };
                         slots.push(Some(v));
                         sources.push(Source::Stored);
                         cells.reused.fetch_add(1, Ordering::SeqCst);
@@ -613,6 +623,12 @@ impl RunCtx {
         if unrecorded > 0 {
             eprintln!(
                 "warning: {}: {unrecorded} stored cells of call {call} were written before cells kept their settings; they are reused as they are",
+                self.name
+            );
+        }
+        if recorded > 0 {
+            eprintln!(
+                "{}: today's settings written into {recorded} stored cells of call {call} that had none (--record-settings)",
                 self.name
             );
         }
@@ -933,6 +949,9 @@ pub struct Sweep {
     pub seeds: SeedSet,
     pub out: PathBuf,
     pub policy: Policy,
+    /// Write the settings experiments record now into stored cells that were
+    /// written before cells kept settings (`reproduce --record-settings`).
+    pub record_settings: bool,
     /// The report's provenance lines.
     pub provenance: report::Provenance,
 }
@@ -1104,6 +1123,7 @@ fn run_one(
         dir: base.join("cells"),
         work: base.join("work"),
         policy: sweep.policy,
+        record_settings: sweep.record_settings,
         calls: AtomicUsize::new(0),
         computed: AtomicUsize::new(0),
         reused: AtomicUsize::new(0),

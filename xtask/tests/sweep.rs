@@ -620,5 +620,16 @@ fn cells_of_changed_settings_are_stale_and_recomputed() {
         err.contains("1 stored cells of call 0 were written before cells kept their settings"),
         "{err}"
     );
+    assert!(json(&a1).get("settings").is_none());
+    // --record-settings writes today's settings into it and keeps its value.
+    let err = ok(&reproduce(1, &changed, &["--resume", "--record-settings"]));
+    assert!(err.contains("cells: 0 run, 6 reused"), "{err}");
+    assert!(
+        err.contains("settings written into 1 stored cells"),
+        "{err}"
+    );
+    assert_eq!(json(&a1)["settings"], "rho = 0.5");
+    assert_eq!(json(&a1)["value"], old["value"]);
+    assert_same_tree_but(&whole, &changed, ".stale");
     let _ = std::fs::remove_dir_all(&root);
 }

@@ -67,6 +67,17 @@ pub fn gemm_flop_count() -> u64 {
     GEMM_FLOP.load(std::sync::atomic::Ordering::Relaxed)
 }
 
+/// Backwards that took [`split_backward`]'s path in this process.
+static SPLIT_BACKWARDS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// How many backwards of the fused ensemble layers have been spread over row
+/// blocks (fewer particles than threads, more rows than one block) so far in
+/// this process: lets a test of thread-count independence check that it ran
+/// the multi-threaded path, not only the per-particle one.
+pub fn split_backward_count() -> u64 {
+    SPLIT_BACKWARDS.load(std::sync::atomic::Ordering::Relaxed)
+}
+
 /// `dst [m, n] (+)= lhs [m, k] rhs [k, n]` with explicit row and column
 /// strides, on the calling thread.
 #[allow(clippy::too_many_arguments)]
@@ -860,6 +871,7 @@ impl CustomOp2 for MlpOp {
             })
             .collect();
         if n < rayon::current_num_threads() && rows > BLOCK_ROWS {
+            SPLIT_BACKWARDS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
             split_backward(layers, &tapes, rows, dtheta_rows, dx_rows);
         } else {
             dtheta_rows

@@ -52,7 +52,7 @@ pub use checkpoint::Checkpoint;
 pub use dist::{Categorical, DiagGaussian, TanhGaussian};
 pub use ensemble::Ensemble;
 pub use error::{NnError, Result};
-pub use fused::{gemm_flop_count, ForwardTape, InferBuffers};
+pub use fused::{gemm_flop_count, split_backward_count, ForwardTape, InferBuffers};
 pub use init::Init;
 pub use mlp::{Activation, BiasInit, Layout, MlpSpec};
 pub use optim::{clip_grad_norm_rows, row_norms, Adam, AdamParams, ValidAdamParams};

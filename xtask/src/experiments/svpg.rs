@@ -217,28 +217,45 @@ impl Cell {
             .map(|i| i + 1)
     }
 
+    /// The mean over agents of their deterministic test returns.
+    fn mean_test(&self) -> f64 {
+        finite_mean(&self.test)
+    }
+
     /// Where the paper's learning curve (Fig. 2: the best agent's training
     /// return per iteration) ends: its mean over the last [`FINAL_WINDOW`]
     /// iterations, skipping those without a finished episode; NaN when none
     /// of them has one.
     fn final_return(&self) -> f64 {
-        let tail: Vec<f64> = self
-            .best
-            .iter()
-            .rev()
-            .take(FINAL_WINDOW)
-            .flatten()
-            .copied()
-            .collect();
-        finite_mean(&tail)
+        curve_end(&self.best)
     }
+
+    /// The same for the mean agent's curve.
+    fn mean_final_return(&self) -> f64 {
+        curve_end(&self.mean)
+    }
+}
+
+/// A training curve's mean over its last [`FINAL_WINDOW`] iterations with a
+/// finished episode among them (NaN when none has one).
+fn curve_end(curve: &[Option<f64>]) -> f64 {
+    let tail: Vec<f64> = curve
+        .iter()
+        .rev()
+        .take(FINAL_WINDOW)
+        .flatten()
+        .copied()
+        .collect();
+    finite_mean(&tail)
 }
 
 /// Iterations averaged by [`Cell::final_return`]: enough to average out one
 /// iteration's sampling noise, few enough to stay at the curve's end.
 const FINAL_WINDOW: usize = 10;
 
-/// A per-cell figure by which two methods are ordered.
+/// A per-cell figure by which two methods are ordered. Table 1 reads the
+/// best agent, which favours 16 agents over Joint's one by the maximum of 16
+/// draws; the mean agent's figures show how much of a gap that maximum makes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Statistic {
     /// Table 1's: the best of the agents' deterministic test returns after
@@ -247,13 +264,26 @@ enum Statistic {
     /// The best agent's training return at the end of the run
     /// ([`Cell::final_return`]).
     FinalReturn,
+    /// The mean over agents of their test returns.
+    MeanTest,
+    /// The mean agent's training return at the end of the run.
+    MeanFinalReturn,
 }
 
 impl Statistic {
+    const ALL: [Statistic; 4] = [
+        Statistic::BestTest,
+        Statistic::FinalReturn,
+        Statistic::MeanTest,
+        Statistic::MeanFinalReturn,
+    ];
+
     fn of(self, cell: &Cell) -> f64 {
         match self {
             Statistic::BestTest => cell.best_test(),
             Statistic::FinalReturn => cell.final_return(),
+            Statistic::MeanTest => cell.mean_test(),
+            Statistic::MeanFinalReturn => cell.mean_final_return(),
         }
     }
 
@@ -262,14 +292,21 @@ impl Statistic {
         match self {
             Statistic::BestTest => "",
             Statistic::FinalReturn => "final_",
+            Statistic::MeanTest => "mean_agent_",
+            Statistic::MeanFinalReturn => "mean_agent_final_",
         }
     }
 
     fn about(self) -> String {
+        let window = FINAL_WINDOW;
         match self {
             Statistic::BestTest => "best test return".into(),
             Statistic::FinalReturn => {
-                format!("best agent's training return over the last {FINAL_WINDOW} iterations")
+                format!("best agent's training return over the last {window} iterations")
+            }
+            Statistic::MeanTest => "mean agent's test return".into(),
+            Statistic::MeanFinalReturn => {
+                format!("mean agent's training return over the last {window} iterations")
             }
         }
     }
@@ -325,7 +362,10 @@ struct CellSetup {
     task: Task,
     estimator: EstimatorSetup,
     params: ValidSvpgParams,
-    #[expect(dead_code, reason = "recorded through the Debug text only")]
+    #[cfg_attr(
+        not(test),
+        expect(dead_code, reason = "recorded through the Debug text only")
+    )]
     budget: SampleBudget,
     scale: Scale,
 }
@@ -500,6 +540,8 @@ fn table1_paper(est: Estimator, task: &str, method: Method) -> (f64, f64) {
 /// An (estimator, task, method) grid, its config names
 /// (`{estimator}_{task}_{method}`) and cells run with `recipe` at `scale`.
 struct MethodGrid {
+    /// Agents of Independent and SVPG (Joint runs one).
+    agents: usize,
     grid: Vec<(Estimator, Task, Method)>,
     configs: Vec<String>,
     cells: Vec<Vec<Cell>>,
@@ -530,6 +572,7 @@ impl MethodGrid {
             .collect::<Result<Vec<_>>>()?;
         let cells = run_grid(ctx, &configs, &setups, &[])?;
         Ok(MethodGrid {
+            agents: scale.agents,
             grid,
             configs,
             cells,
@@ -602,6 +645,21 @@ impl MethodGrid {
                     "the best agent's training return averaged over the last {FINAL_WINDOW} iterations (the end of the learning curve), mean over seeds"
                 ),
             ));
+            for (stat, name) in [
+                (Statistic::MeanTest, "mean_agent_test"),
+                (Statistic::MeanFinalReturn, "mean_agent_final_return"),
+            ] {
+                let v: Vec<f64> = runs.iter().map(|c| stat.of(c)).collect();
+                out.metrics.push(Metric::over_seeds(
+                    &format!("{config}_{name}"),
+                    &v,
+                    &format!(
+                        "the {}, mean over seeds (beside the best agent's: Joint has one agent, the others {})",
+                        stat.about(),
+                        self.agents
+                    ),
+                ));
+            }
             let (curve_peak, curve_peak_iteration) = seed_mean_peak(runs);
             out.metrics.push(
                 Metric::new(
@@ -660,13 +718,19 @@ impl MethodGrid {
     /// both statistics, as metrics; thresholds (SVPG >= Independent >= Joint)
     /// where `thresholded` says so for the task and statistic.
     fn push_ordering(&self, out: &mut Outcome, thresholded: impl Fn(Task, Statistic) -> bool) {
-        for stat in [Statistic::BestTest, Statistic::FinalReturn] {
+        for stat in Statistic::ALL {
             for pair in self.grid.chunks(METHODS.len()) {
                 let (est, task, _) = pair[0];
                 let (above_independent, above_joint) = self.ordering(stat, est, task);
                 if thresholded(task, stat) {
-                    out.metrics.push(above_independent.at_least(0.0, "issue 5"));
-                    out.metrics.push(above_joint.at_least(0.0, "issue 14"));
+                    out.metrics.push(
+                        above_independent
+                            .at_least(0.0, "Liu et al. 2017, Table 1: SVPG at least Independent"),
+                    );
+                    out.metrics.push(
+                        above_joint
+                            .at_least(0.0, "Liu et al. 2017, Table 1: Independent at least Joint"),
+                    );
                 } else {
                     out.metrics.push(above_independent);
                     out.metrics.push(above_joint);
@@ -768,7 +832,7 @@ const RELEASED_QUICK: Scale = Scale {
 /// settings. Thresholds: Table 1's ordering (SVPG at least Independent, and
 /// Independent at least Joint) by best test return on both tasks in the paper
 /// profile, and by the learning curves' end ([`Statistic::FinalReturn`]) on
-/// swing-up in the quick profile (issues 5 and 14).
+/// swing-up in the quick profile.
 fn table1(ctx: &RunCtx) -> Result<Outcome> {
     let scale = ctx.profile.pick(RELEASED_QUICK, RELEASED);
     // The released code runs rllab's Box2D cart-pole, in both profiles.
@@ -791,6 +855,7 @@ fn table1(ctx: &RunCtx) -> Result<Outcome> {
     grid.push_ordering(&mut out, |task, stat| match stat {
         Statistic::BestTest => paper,
         Statistic::FinalReturn => !paper && task.key == SWINGUP_BOX2D.key,
+        Statistic::MeanTest | Statistic::MeanFinalReturn => false,
     });
     scale.config(&mut out);
     out.config("alpha", 10.0);
@@ -967,7 +1032,10 @@ fn easy(ctx: &RunCtx) -> Result<Outcome> {
                     task.env
                 ),
             )
-            .at_least(1.0, "issue 14: every seed solves"),
+            .at_least(
+                1.0,
+                "Liu et al. 2017, section 5: the easy tasks are solved by nearly all methods; ours: by every seed",
+            ),
         );
         out.metrics.push(
             Metric::new(
@@ -1029,6 +1097,12 @@ mod tests {
         assert!(cell(&[f64::NAN]).final_return().is_nan());
         assert_eq!(Statistic::FinalReturn.of(&cell(&[7.0, 9.0])), 8.0);
         assert_eq!(Statistic::BestTest.of(&cell(&[7.0, 9.0])), 3.0);
+        // The mean agent: the test returns' mean, the mean curve's end.
+        let mut c = cell(&[7.0, 9.0]);
+        assert_eq!(Statistic::MeanTest.of(&c), 2.0);
+        assert!(Statistic::MeanFinalReturn.of(&c).is_nan());
+        c.mean = vec![Some(1.0), None, Some(4.0)];
+        assert_eq!(Statistic::MeanFinalReturn.of(&c), 2.5);
     }
 
     #[test]
