@@ -6,7 +6,11 @@ and prints, per configuration and seed, the best of the agents' deterministic
 test returns after training (the report's `*_best`), the best agent's training
 return at iterations 100, 200, ..., then per configuration the mean over seeds,
 the seed-mean curve peak (the report's `*_curve_peak`) and each seed's highest
-best-agent training return; and, when OTHER_CELLS is given, the same
+best-agent training return; then per configuration and seed the four per-cell
+statistics the report orders methods by: the best and the mean agent's test
+return (`*_best`, `*_mean_agent_test`) and the best and the mean agent's
+training return over the last 10 iterations (`*_final_return`,
+`*_mean_agent_final_return`), with their means over seeds; and, when OTHER_CELLS is given, the same
 cell's best test return there (for instance the reduced-model cells under
 `docs/results/probes/table1-swingup-reduced-model/cells`). Then the mean over
 the seeds found, per configuration, in both folders.
@@ -54,6 +58,21 @@ def curve_peak(runs):
     return top, first + 1
 
 
+def curve_end(curve, window=10):
+    """The report's curve end: the mean of the last `window` iterations that
+    have a finished episode."""
+    tail = [v for v in curve[-window:] if v is not None]
+    return sum(tail) / len(tail) if tail else float("nan")
+
+
+STATISTICS = [
+    ("best test", lambda v: max(v["test"])),
+    ("mean agent's test", lambda v: sum(v["test"]) / len(v["test"])),
+    ("best agent's curve end", lambda v: curve_end(v["best"])),
+    ("mean agent's curve end", lambda v: curve_end(v["mean"])),
+]
+
+
 def main():
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
     task = sys.argv[sys.argv.index("--task") + 1] if "--task" in sys.argv else None
@@ -89,6 +108,16 @@ def main():
             m2 = sum(max(other[(c, s)]["test"]) for s in both) / len(both)
             line += f"; OTHER_CELLS, seeds {both}: {m2:.1f}"
         print(line)
+    print()
+    print("| cell | " + " | ".join(name for name, _ in STATISTICS) + " |")
+    print("|---|" + "---|" * len(STATISTICS))
+    for c in configs:
+        seeds = sorted(s for (k, s) in cells if k == c)
+        per_stat = [[f(cells[(c, s)]) for s in seeds] for _, f in STATISTICS]
+        row = " | ".join(
+            ", ".join(f"{x:.1f}" for x in xs) + f" (mean {sum(xs) / len(xs):.1f})" for xs in per_stat
+        )
+        print(f"| {c}, seeds {seeds} | {row} |")
 
 
 if __name__ == "__main__":
