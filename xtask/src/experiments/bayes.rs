@@ -108,7 +108,10 @@ fn bayeslr(ctx: &RunCtx) -> Result<Outcome> {
             &accs,
             "test accuracy of SVGD's posterior predictive (mean over particles of sigmoid(w.x) > 0.5), mean over splits",
         )
-        .at_least(map_mean - 0.01, "issue 2 (map_accuracy - 0.01)"),
+        .at_least(
+            map_mean - 0.01,
+            "ours: SVGD's posterior predictive no less accurate than the MAP fit, within 0.01",
+        ),
     );
     out.metrics.push(Metric::over_seeds(
         "map_accuracy",
@@ -181,7 +184,10 @@ fn bnn(ctx: &RunCtx) -> Result<Outcome> {
             "test RMSE of the particle-averaged prediction, mean over splits",
         )
         .paper(0.609)
-        .at_most(0.65, "issue 2"),
+        .at_most(
+            0.65,
+            "ours: within 7% of the paper's 0.609 (Liu & Wang 2016, Table 2, red wine)",
+        ),
     );
     out.metrics.push(
         Metric::over_seeds(
@@ -190,7 +196,10 @@ fn bnn(ctx: &RunCtx) -> Result<Outcome> {
             "test log-likelihood of the particle mixture, mean over splits",
         )
         .paper(-0.925)
-        .at_least(-1.0, "issue 2"),
+        .at_least(
+            -1.0,
+            "ours: within 0.08 of the paper's -0.925 (Liu & Wang 2016, Table 2, red wine)",
+        ),
     );
     out.config("particles", particles);
     out.config("hidden", hidden);

@@ -105,7 +105,8 @@ impl Op {
 pub struct Threshold {
     pub op: Op,
     pub value: f64,
-    /// Where the bound comes from ("issue 2", or "project" for the project's own).
+    /// Where the bound comes from: the paper and the claim it tests, or
+    /// "ours: why" for the project's own.
     pub source: &'static str,
 }
 

@@ -297,7 +297,10 @@ fn episodic(ctx: &RunCtx) -> Result<Outcome> {
                 gap,
                 "ppo_si_return - ppo_return (PPO + self-imitation beats PPO: > 0)",
             )
-            .above(0.0, "issue 7"),
+            .above(
+                0.0,
+                "Gangwani et al. 2019: self-imitation much better than PPO on episodic rewards",
+            ),
         );
     }
     for (ti, t) in TASKS.iter().enumerate() {
@@ -772,8 +775,14 @@ fn maze(ctx: &RunCtx) -> Result<Outcome> {
         );
         let metric = Metric::over_seeds(&format!("{m}_routes"), &vals, &about);
         out.metrics.push(match *m {
-            "independent" => metric.at_most(1.2, "issue 7"),
-            "svpg_js" => metric.at_least(1.8, "issue 7"),
+            "independent" => metric.at_most(
+                1.2,
+                "Gangwani et al. 2019: independent agents find one route",
+            ),
+            "svpg_js" => metric.at_least(
+                1.8,
+                "Gangwani et al. 2019: SVPG with the JS kernel spreads over routes",
+            ),
             _ => metric,
         });
     }

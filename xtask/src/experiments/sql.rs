@@ -277,7 +277,10 @@ fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
             "SQL: distinct goals reached by 10 evaluation rollouts from the origin (stochastic policy), mean over seeds",
         )
         .paper(4.0)
-        .at_least(3.5, "issue 6"),
+        .at_least(
+            3.5,
+            "Haarnoja et al. 2017, Fig. 1: soft Q-learning's rollouts reach all four goals",
+        ),
     );
     out.metrics.push(
         Metric::over_seeds(
@@ -286,7 +289,10 @@ fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
             "DDPG: distinct goals reached by 10 evaluation rollouts from the origin (deterministic actor), mean over seeds",
         )
         .paper(1.0)
-        .at_most(1.5, "issue 6"),
+        .at_most(
+            1.5,
+            "Haarnoja et al. 2017, Fig. 1: DDPG commits to one goal",
+        ),
     );
     let expected = |cells: &[GoalCell]| {
         cells
@@ -601,7 +607,10 @@ fn pendulum(ctx: &RunCtx) -> Result<Outcome> {
             &finals,
             "mean return of 10 evaluation episodes (stochastic sampler) after 30,000 env steps, mean over seeds",
         )
-        .at_least(-200.0, "issue 6"),
+        .at_least(
+            -200.0,
+            "ours: Pendulum-v1 swung up and held (tuned learners reach about -150 to -200)",
+        ),
     );
     describe(&mut out, &params, steps);
     out.notes.push(format!(

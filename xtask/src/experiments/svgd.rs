@@ -316,7 +316,10 @@ fn gmm1d(ctx: &RunCtx) -> Result<Outcome> {
             &col(&|r| (r.0.mean - true_mean).abs()),
             "|mean - 0.6667| per seed, averaged over seeds",
         )
-        .at_most(0.1, "issue 2"),
+        .at_most(
+            0.1,
+            "ours: the particles recover the mixture of Liu & Wang 2016, Fig. 1 (its mean 0.6667)",
+        ),
     );
     out.metrics.push(
         Metric::over_seeds(
@@ -324,7 +327,10 @@ fn gmm1d(ctx: &RunCtx) -> Result<Outcome> {
             &col(&|r| (r.0.var - true_var).abs() / true_var),
             "|var - 4.5556| / 4.5556 per seed, averaged over seeds",
         )
-        .at_most(0.1, "issue 2"),
+        .at_most(
+            0.1,
+            "ours: the particles recover the mixture of Liu & Wang 2016, Fig. 1 (its variance 4.5556)",
+        ),
     );
     out.metrics.push(
         Metric::over_seeds(
@@ -332,7 +338,10 @@ fn gmm1d(ctx: &RunCtx) -> Result<Outcome> {
             &col(&|r| (r.0.frac_pos - true_pos).abs()),
             "|frac_pos - 0.6591| per seed, averaged over seeds",
         )
-        .at_most(0.05, "issue 2"),
+        .at_most(
+            0.05,
+            "ours: both modes get their mass, as in Liu & Wang 2016, Fig. 1 (P(x > 0) = 0.6591)",
+        ),
     );
     out.config("particles", n);
     out.config("iterations", iterations);
@@ -603,7 +612,10 @@ fn amortized_2d(ctx: &RunCtx) -> Result<Outcome> {
             min_ratio,
             "smallest share / true weight over every mode and every seed",
         )
-        .at_least(0.5, "issue 2"),
+        .at_least(
+            0.5,
+            "ours: no mode gets under half its weight (Wang & Liu 2016: the amortized sampler covers the modes)",
+        ),
     );
     out.metrics.push(
         Metric::new(
@@ -611,7 +623,10 @@ fn amortized_2d(ctx: &RunCtx) -> Result<Outcome> {
             max_ratio,
             "largest share / true weight over every mode and every seed",
         )
-        .at_most(2.0, "issue 2"),
+        .at_most(
+            2.0,
+            "ours: no mode gets over twice its weight (Wang & Liu 2016: the amortized sampler covers the modes)",
+        ),
     );
     out.config("modes", modes);
     out.config("mode_radius", radius);
