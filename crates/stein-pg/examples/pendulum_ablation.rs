@@ -63,7 +63,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let worst = returns.iter().copied().fold(f64::INFINITY, f64::min);
     println!(
         "{name} seeds {first}..{end}: mean {mean:.1}, sd {sd:.1}, worst {worst:.1}, per seed {:?}",
-        returns.iter().map(|r| (r * 10.0).round() / 10.0).collect::<Vec<_>>()
+        returns
+            .iter()
+            .map(|r| (r * 10.0).round() / 10.0)
+            .collect::<Vec<_>>()
     );
     Ok(())
 }

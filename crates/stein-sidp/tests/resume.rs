@@ -34,7 +34,10 @@ fn run() -> stein_sidp::Result<Svpg<stein_pg::ValidA2cParams, JsRepulsion>> {
 fn reproducible(h: &[IterationStats]) -> Vec<Vec<u64>> {
     h.iter()
         .map(|s| {
-            let s = IterationStats { sps: 0.0, ..s.clone() };
+            let s = IterationStats {
+                sps: 0.0,
+                ..s.clone()
+            };
             s.to_row().iter().map(|v| v.to_bits()).collect()
         })
         .collect()

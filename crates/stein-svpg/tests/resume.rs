@@ -21,7 +21,10 @@ fn a2c() -> stein_pg::ValidA2cParams {
 fn reproducible(h: &[IterationStats]) -> Vec<Vec<u64>> {
     h.iter()
         .map(|s| {
-            let s = IterationStats { sps: 0.0, ..s.clone() };
+            let s = IterationStats {
+                sps: 0.0,
+                ..s.clone()
+            };
             s.to_row().iter().map(|v| v.to_bits()).collect()
         })
         .collect()
