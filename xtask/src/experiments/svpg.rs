@@ -863,20 +863,26 @@ fn table1(ctx: &RunCtx) -> Result<Outcome> {
         "Thresholds: Table 1's ordering, SVPG >= Independent >= Joint, by best test return (`*_svpg_minus_independent`, \
          `*_independent_minus_joint`) on both tasks in the paper profile; by the end of the learning curve \
          (`*_final_svpg_minus_independent`, `*_final_independent_minus_joint`) on swing-up in the quick profile, where \
-         the test of the final policies is noise-dominated (docs/stein-svpg.md). The other orderings are reported."
+         the test of the final policies is noise-dominated (docs/stein-svpg.md). The other orderings are reported. \
+         Where Independent >= Joint fails, it is Joint on the budget Table 1 defines (one policy on every agent's \
+         samples, the released code's `batch_size * num_of_agents`): no setting is changed to restore the order, \
+         and docs/stein-svpg.md gives the per-seed figures. `*_mean_agent_*` read the mean agent instead of the \
+         best, where Joint's one agent is not set against the best of many."
             .into(),
     );
     out.notes.push(format!(
         "The released code's settings: its REINFORCE without a critic (discounted returns standardised over the \
          batch), or the paper's A2C (GAE lambda 1, gamma 0.99; the authors did not release it), Adam {}, grad J per \
          sample with the median-heuristic bandwidth at scale 0.5, Glorot-uniform initialisation at output gain 1, \
-         rllab's whole-path sampler at {} samples per agent, {} agents x {} iterations (the released run: 16 x 5,000 \
-         x 1000; the paper says 5,000 samples give results similar to its 10,000). The paper figures are Table 1's \
+         rllab's whole-path sampler at {} samples per agent (Joint's one policy: every agent's, {} per iteration), \
+         {} agents x {} iterations (the released run: 16 x 5,000 x 1000; the paper says 5,000 samples give results \
+         similar to its 10,000). The paper figures are Table 1's \
          (its REINFORCE row for `reinforce_returns`); the authors' notebook logs the seed-mean curve peak \
          (`_curve_peak`) of its own runs of this code at 405.17 (SVPG) and 234.30 (Independent) on swing-up and \
          -341.07 and -910.60 on the double pendulum. svpg-stated runs the settings as the paper states them; docs/stein-svpg.md compares the two.",
         scale.policy_lr,
         scale.envs_per_agent * 500,
+        scale.agents * scale.envs_per_agent * 500,
         scale.agents,
         scale.iterations
     ));
