@@ -259,13 +259,20 @@ impl PpoParams {
 
     /// rl-baselines3-zoo's PPO settings for Pendulum-v1 (gamma 0.9, 4 envs x 1024
     /// steps, 10 epochs, minibatches of 64, lr 1e-3, GAE 0.95, ent 0, clip 0.2),
-    /// without its gSDE exploration and normalisation wrappers.
+    /// without its gSDE exploration and normalisation wrappers, and
+    /// Stable-Baselines3's value loss: unclipped (its `clip_range_vf` is None;
+    /// clipping the value's move to +-0.2 per update stalls a critic whose
+    /// targets sit at -40 to -100), weighted as SB3 weighs it (`vf_coef` 0.5 on
+    /// `mse`, which is 1.0 on this crate's `0.5 mse`). docs/stein-pg.md has the
+    /// measurements.
     pub fn pendulum() -> Self {
         let mut p = Self {
             gamma: 0.9,
+            clip_vloss: false,
             update_epochs: 10,
             num_minibatches: 64,
             ent_coef: 0.0,
+            vf_coef: 1.0,
             ..Self::default()
         };
         p.run.num_envs = 4;

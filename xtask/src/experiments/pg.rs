@@ -33,13 +33,21 @@ fn pg_sanity(ctx: &RunCtx) -> Result<Outcome> {
     let a2c_steps = 200_000usize;
     let reinforce_steps = 300_000usize;
     let ppo_steps = ctx.profile.pick(300_000usize, 500_000);
-    ctx.progress.set_length((ctx.seeds.len() * 3) as u64);
+    ctx.progress
+        .set_length((ctx.seeds.len().max(10) * 3) as u64);
     let a2c = A2cParams::default().check().map_err(pg_err)?;
     let reinforce = ReinforceParams::default().check().map_err(pg_err)?;
     let ppo = PpoParams::pendulum().check().map_err(pg_err)?;
+    // Ten seeds by default: at three, one lucky or unlucky seed decides the
+    // mean (docs/stein-pg.md); --seeds other than the default is taken as given.
+    let seeds = if ctx.seeds == ctx.profile.default_seeds() {
+        ctx.seeds.at_least(10)
+    } else {
+        ctx.seeds.clone()
+    };
     // Steps per second depend on the machine, so they stay out of the cells and
     // the report (timing.json has each cell's seconds).
-    let rows = ctx.over_seeds(|seed, _rng| {
+    let rows = ctx.over_seeds_in(&seeds, |seed, _rng| {
         let r = train_a2c("CartPole-v1", &a2c, seed, a2c_steps, None).map_err(pg_err)?;
         let a = final_eval(&r, "CartPole-v1")?;
         ctx.progress.inc(1);
@@ -53,8 +61,10 @@ fn pg_sanity(ctx: &RunCtx) -> Result<Outcome> {
         Ok((a, re, p))
     })?;
     let mut table = Table::new(&["seed", "a2c_cartpole", "reinforce_cartpole", "ppo_pendulum"]);
-    for (seed, r) in ctx.seeds.iter().zip(&rows) {
+    let mut per_seed = Vec::new();
+    for (seed, r) in seeds.iter().zip(&rows) {
         table.push(vec![seed as f64, r.0, r.1, r.2]);
+        per_seed.push(format!("{seed}: {:.1}, {:.1}, {:.1}", r.0, r.1, r.2));
     }
     let col = |f: fn(&(f64, f64, f64)) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
     let mut out = Outcome {
@@ -83,13 +93,30 @@ fn pg_sanity(ctx: &RunCtx) -> Result<Outcome> {
                 "ours: near rl-zoo's tuned PPO on Pendulum-v1 (about -200)",
             ),
     );
+    let worst = |v: Vec<f64>| v.into_iter().fold(f64::INFINITY, f64::min);
+    out.metrics.push(Metric::new(
+        "a2c_cartpole_worst",
+        worst(col(|r| r.0)),
+        "A2C, CartPole-v1: the lowest seed's evaluation return",
+    ));
+    out.metrics.push(Metric::new(
+        "ppo_pendulum_worst",
+        worst(col(|r| r.2)),
+        "PPO, Pendulum-v1: the lowest seed's evaluation return",
+    ));
     out.config("a2c_steps", a2c_steps);
     out.config("reinforce_steps", reinforce_steps);
     out.config("ppo_steps", ppo_steps);
     out.notes.push(
-        "A2C is held to CartPole-v1's solved level (475) on the mean over seeds; metrics.csv has the per-seed evaluation returns. \
-         PPO uses rl-zoo's tuned Pendulum settings (gamma 0.9, as stein-pg's PpoParams::pendulum documents)."
+        "A2C is held to CartPole-v1's solved level (475) on the mean over seeds. PPO uses rl-zoo's tuned Pendulum \
+         settings (gamma 0.9) with Stable-Baselines3's value loss, as stein-pg's PpoParams::pendulum documents; \
+         docs/stein-pg.md compares it with Stable-Baselines3's PPO."
             .into(),
     );
+    out.notes.push(format!(
+        "Per seed, evaluation returns of A2C CartPole-v1, REINFORCE CartPole-v1 and PPO Pendulum-v1 (seed: A2C, \
+         REINFORCE, PPO): {}.",
+        per_seed.join("; ")
+    ));
     Ok(out)
 }
