@@ -4,7 +4,7 @@
 //!
 //! `cargo run --release -p stein-pg --example pendulum_ablation -- VARIANT FIRST..END [STEPS]`
 //!
-//! Variants (docs/stein-pg.md, "PPO against Stable-Baselines3", has the table
+//! Variants (docs/stein-pg.md has the table
 //! they made):
 //! - `clipped-value`: CleanRL's clipped value loss `0.5 max((V - R)^2,
 //!   (V_old + clip(V - V_old, -0.2, 0.2) - R)^2)` at `vf_coef` 0.5, what
