@@ -297,12 +297,11 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
         let mut rollout = self
             .collector
             .collect(&self.agent, p.num_steps, &mut self.rng)?;
-        match (p.sampling, self.params.budget().whole_path_samples) {
-            (Sampling::CompletePaths, _) => rollout.keep_first_episodes(),
-            (Sampling::WholePaths { .. }, Some(per_agent)) => {
-                rollout.keep_first_episodes_until(per_agent)
-            }
-            _ => {}
+        if p.sampling == Sampling::CompletePaths {
+            rollout.keep_first_episodes();
+        } else if let Some(per_agent) = self.params.budget().whole_path_samples {
+            // WholePaths: each agent's whole paths until its budget is filled.
+            rollout.keep_first_episodes_until(per_agent);
         }
         let mut times = StepTimes {
             rollout: self.collector.last_times(),

@@ -278,12 +278,13 @@ impl ValidSvpgParams {
     /// over Independent's and SVPG's agents (up to where whole paths end).
     pub fn budget(&self) -> SampleBudget {
         let p = &self.0;
-        let stands_for = match p.method {
-            Method::Joint => p.num_particles,
-            Method::Svpg | Method::Independent => 1,
+        // (agents in the ensemble, particles each agent stands for)
+        let (agents, stands_for) = match p.method {
+            Method::Joint => (1, p.num_particles),
+            Method::Svpg | Method::Independent => (p.num_particles, 1),
         };
         SampleBudget {
-            agents: p.num_particles / stands_for,
+            agents,
             envs_per_agent: p.num_envs * stands_for,
             steps: p.num_steps,
             whole_path_samples: match p.sampling {

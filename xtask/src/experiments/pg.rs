@@ -33,8 +33,6 @@ fn pg_sanity(ctx: &RunCtx) -> Result<Outcome> {
     let a2c_steps = 200_000usize;
     let reinforce_steps = 300_000usize;
     let ppo_steps = ctx.profile.pick(300_000usize, 500_000);
-    ctx.progress
-        .set_length((ctx.seeds.len().max(10) * 3) as u64);
     let a2c = A2cParams::default().check().map_err(pg_err)?;
     let reinforce = ReinforceParams::default().check().map_err(pg_err)?;
     let ppo = PpoParams::pendulum().check().map_err(pg_err)?;
@@ -45,6 +43,7 @@ fn pg_sanity(ctx: &RunCtx) -> Result<Outcome> {
     } else {
         ctx.seeds.clone()
     };
+    ctx.progress.set_length((seeds.len() * 3) as u64);
     // Steps per second depend on the machine, so they stay out of the cells and
     // the report (timing.json has each cell's seconds).
     let rows = ctx.over_seeds_in(&seeds, |seed, _rng| {

@@ -217,9 +217,10 @@ impl Cell {
             .map(|i| i + 1)
     }
 
-    /// The mean over agents of their deterministic test returns.
+    /// The mean over agents of their deterministic test returns (NaN if an
+    /// agent's test never ended: every agent counts).
     fn mean_test(&self) -> f64 {
-        finite_mean(&self.test)
+        self.test.iter().sum::<f64>() / self.test.len().max(1) as f64
     }
 
     /// Where the paper's learning curve (Fig. 2: the best agent's training
@@ -611,8 +612,7 @@ impl MethodGrid {
                 .iter()
                 .zip(runs.iter().zip(best.iter().zip(&iters)))
             {
-                let mean_test = c.test.iter().sum::<f64>() / c.test.len().max(1) as f64;
-                table.push(vec![k as f64, seed as f64, *b, mean_test, *it]);
+                table.push(vec![k as f64, seed as f64, *b, c.mean_test(), *it]);
             }
             let (paper_best, paper_iters) = table1_paper(*est, task.key, *method);
             out.metrics.push(
