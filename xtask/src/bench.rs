@@ -1,19 +1,25 @@
 //! Performance benchmarks: each prints one JSON line per case on stdout.
 
-use crate::error::{Result, XtaskError};
-use crate::sweep::seeded_rng;
 use candle_core::{DType, Device};
 use serde_json::json;
-use std::time::Instant;
 use stein_kernels::{Bandwidth, Kernel, Rbf};
 use stein_ops::rng::randn;
 use stein_ops::{svgd_direction, Terms};
+use stein_sweep::bench::{gemm_rate, median_ms};
+use stein_sweep::{seeded_rng, Result, SweepError};
 
 /// A registered benchmark.
 pub struct Bench {
     pub name: &'static str,
     pub description: &'static str,
-    pub run: fn() -> Result<()>,
+    pub run: fn(&BenchArgs) -> Result<()>,
+}
+
+/// What the command line passes to a benchmark.
+#[derive(Default)]
+pub struct BenchArgs {
+    /// The agent counts `svpg` runs (None: its default sweep).
+    pub agents: Option<Vec<usize>>,
 }
 
 pub fn registry() -> Vec<Bench> {
@@ -21,12 +27,12 @@ pub fn registry() -> Vec<Bench> {
         name: "svgd",
         description:
             "svgd_direction with the median-bandwidth RBF (bandwidth included), n x d x dtype grid",
-        run: svgd,
+        run: |_| svgd(),
     },
     Bench {
         name: "pg",
         description: "A2C training on CartPole-v1 (64-64 tanh policy and critic): env steps per second and ms per update for 1 and 16 particles",
-        run: pg,
+        run: |_| pg(),
     },
     Bench {
         name: "svpg",
@@ -36,31 +42,29 @@ pub fn registry() -> Vec<Bench> {
     Bench {
         name: "svgd-parts",
         description: "where an n = 1000, d = 10 direction's time goes: RBF with a fixed bandwidth, RBF with the median, the whole direction",
-        run: svgd_parts,
+        run: |_| svgd_parts(),
     },
     Bench {
         name: "sql",
         description: "soft Q-learning gradient updates per second on multigoal (batch 128, K = 32, M = 16, 2 x 100 ReLU), DDPG's beside it",
-        run: crate::experiments::sql::bench,
+        run: |_| stein_sql::experiments::bench(),
     },
     Bench {
         name: "sac",
         description: "one soft actor-critic update at batch 256 with 256-256 ReLU networks on Pendulum-v1's shapes, beside the one-thread GEMM rate",
-        run: crate::experiments::sql::bench_sac,
+        run: |_| stein_sql::experiments::bench_sac(),
     }]
 }
 
-/// The agent counts `svpg` runs (set once by [`run`]).
-static SVPG_AGENTS: std::sync::OnceLock<Vec<usize>> = std::sync::OnceLock::new();
-
 /// Runs the named benchmark, or all of them; `agents` limits `svpg`'s sweep.
 pub fn run(name: Option<&str>, agents: Option<Vec<usize>>) -> Result<()> {
-    if let Some(a) = agents {
-        if a.is_empty() || a.contains(&0) {
-            return Err(XtaskError::Usage("--agents takes positive counts".into()));
-        }
-        let _ = SVPG_AGENTS.set(a);
+    if agents
+        .as_ref()
+        .is_some_and(|a| a.is_empty() || a.contains(&0))
+    {
+        return Err(SweepError::Usage("--agents takes positive counts".into()));
     }
+    let args = BenchArgs { agents };
     let all = registry();
     let chosen: Vec<&Bench> = match name {
         None => all.iter().collect(),
@@ -68,7 +72,7 @@ pub fn run(name: Option<&str>, agents: Option<Vec<usize>>) -> Result<()> {
             Some(b) => vec![b],
             None => {
                 let known: Vec<&str> = all.iter().map(|b| b.name).collect();
-                return Err(XtaskError::Usage(format!(
+                return Err(SweepError::Usage(format!(
                     "unknown benchmark `{n}` (known: {})",
                     known.join(", ")
                 )));
@@ -77,31 +81,9 @@ pub fn run(name: Option<&str>, agents: Option<Vec<usize>>) -> Result<()> {
     };
     for b in chosen {
         eprintln!("bench {}: {}", b.name, b.description);
-        (b.run)()?;
+        (b.run)(&args)?;
     }
     Ok(())
-}
-
-/// Median wall time in ms of `f` after two warm-up calls; repeats until about
-/// half a second is spent (at least 5, at most 50 repeats).
-pub fn median_ms(mut f: impl FnMut() -> Result<()>) -> Result<(f64, usize)> {
-    f()?;
-    f()?;
-    let mut times = Vec::new();
-    let start = Instant::now();
-    while times.len() < 5 || (times.len() < 50 && start.elapsed().as_secs_f64() < 0.5) {
-        let t = Instant::now();
-        f()?;
-        times.push(t.elapsed().as_secs_f64() * 1e3);
-    }
-    times.sort_by(f64::total_cmp);
-    let k = times.len();
-    let median = if k % 2 == 1 {
-        times[k / 2]
-    } else {
-        0.5 * (times[k / 2 - 1] + times[k / 2])
-    };
-    Ok((median, k))
 }
 
 fn svgd() -> Result<()> {
@@ -193,10 +175,10 @@ fn pg() -> Result<()> {
         p.run.num_particles = particles;
         let p = p
             .check()
-            .map_err(|e| crate::error::XtaskError::Library(format!("stein-pg: {e}")))?;
+            .map_err(|e| SweepError::Library(format!("stein-pg: {e}")))?;
         let steps = 50_000 * particles.min(4);
         let r = stein_pg::train_a2c("CartPole-v1", &p, 0, steps, None)
-            .map_err(|e| crate::error::XtaskError::Library(format!("stein-pg: {e}")))?;
+            .map_err(|e| SweepError::Library(format!("stein-pg: {e}")))?;
         let line = json!({
             "bench": "a2c_cartpole",
             "particles": particles,
@@ -214,14 +196,11 @@ fn pg() -> Result<()> {
 /// Seconds per SVPG iteration (A2C, swing-up, the paper's 10,000 samples per
 /// agent as 20 copies x 500 steps), the median of a few iterations after one
 /// warm-up, for the paper's 16 agents and then 2 to 64.
-fn svpg() -> Result<()> {
+fn svpg(args: &BenchArgs) -> Result<()> {
     use stein_svpg::{StepTimes, Svpg, SvpgParams};
-    let svpg_err = |e: stein_svpg::SvpgError| XtaskError::Library(format!("stein-svpg: {e}"));
+    let svpg_err = |e: stein_svpg::SvpgError| SweepError::Library(format!("stein-svpg: {e}"));
     let threads = rayon::current_num_threads();
-    let sweep = SVPG_AGENTS
-        .get()
-        .cloned()
-        .unwrap_or(vec![16, 2, 4, 8, 32, 64]);
+    let sweep = args.agents.clone().unwrap_or(vec![16, 2, 4, 8, 32, 64]);
     for agents in sweep {
         // Measured beside each case, as a busy machine's rate drifts.
         let gemm = gemm_rate(512, threads);
@@ -233,7 +212,7 @@ fn svpg() -> Result<()> {
         .map_err(svpg_err)?;
         let est = stein_pg::A2cParams::default()
             .check()
-            .map_err(|e| XtaskError::Library(format!("stein-pg: {e}")))?;
+            .map_err(|e| SweepError::Library(format!("stein-pg: {e}")))?;
         let mut run = Svpg::new("RllabCartpoleSwingup-v0", &params, est, 0).map_err(svpg_err)?;
         run.step().map_err(svpg_err)?;
         let repeats = if agents >= 32 { 2 } else { 3 };
@@ -290,53 +269,4 @@ fn svpg() -> Result<()> {
         println!("{line}");
     }
     Ok(())
-}
-
-/// This machine's f32 GEMM rate in GFLOP/s: the median of a few `n x n` by
-/// `n x n` products on `threads` threads (gemm, the library candle and the
-/// fused layers call).
-pub fn gemm_rate(n: usize, threads: usize) -> f64 {
-    let a = vec![1.0f32; n * n];
-    let b = vec![0.5f32; n * n];
-    let mut c = vec![0.0f32; n * n];
-    let par = if threads > 1 {
-        gemm::Parallelism::Rayon(threads)
-    } else {
-        gemm::Parallelism::None
-    };
-    let mut once = || {
-        // SAFETY: three n x n row-major buffers, c not aliasing a or b.
-        unsafe {
-            gemm::gemm(
-                n,
-                n,
-                n,
-                c.as_mut_ptr(),
-                1,
-                n as isize,
-                false,
-                a.as_ptr(),
-                1,
-                n as isize,
-                b.as_ptr(),
-                1,
-                n as isize,
-                1.0,
-                1.0,
-                false,
-                false,
-                false,
-                par,
-            )
-        }
-    };
-    let mut secs = Vec::new();
-    once();
-    for _ in 0..15 {
-        let t = Instant::now();
-        once();
-        secs.push(t.elapsed().as_secs_f64());
-    }
-    secs.sort_by(f64::total_cmp);
-    2.0 * (n * n * n) as f64 / secs[secs.len() / 2] / 1e9
 }

@@ -28,6 +28,8 @@
 
 pub mod amortized;
 pub mod error;
+#[cfg(feature = "experiments")]
+pub mod experiments;
 pub mod ksd;
 pub mod optim;
 pub mod rng;

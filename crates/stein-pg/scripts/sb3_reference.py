@@ -3,7 +3,7 @@
 
 Trains SB3's PPO on Pendulum-v1 and SB3's A2C on CartPole-v1 at the settings
 stein-pg uses (crates/stein-pg/src/params.rs: `PpoParams::pendulum()` and
-`A2cParams::default()`; budgets from xtask/src/experiments/pg.rs), and scores
+`A2cParams::default()`; budgets from crates/stein-pg/src/experiments.rs), and scores
 each run as pg-sanity does (`final_eval`: the mean return of 100 deterministic
 episodes, one from each start state that stein-envs' evaluation resets give
 the seed, copy c reset with `evaluation_seed(seed, OWN_STARTS_STRIDE) + c`).

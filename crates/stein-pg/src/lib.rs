@@ -25,6 +25,8 @@ pub mod agent;
 pub mod algorithm;
 pub mod error;
 pub mod estimator;
+#[cfg(feature = "experiments")]
+pub mod experiments;
 pub mod metrics;
 pub mod params;
 pub mod returns;

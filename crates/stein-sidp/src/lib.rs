@@ -33,6 +33,8 @@ pub mod critic;
 pub mod discriminator;
 pub mod episodes;
 pub mod error;
+#[cfg(feature = "experiments")]
+pub mod experiments;
 pub mod js;
 pub mod params;
 pub mod presets;

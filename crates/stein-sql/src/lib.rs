@@ -28,6 +28,8 @@
 pub mod algorithm;
 pub mod ddpg;
 pub mod error;
+#[cfg(feature = "experiments")]
+pub mod experiments;
 pub mod nets;
 pub mod params;
 pub mod presets;

@@ -23,7 +23,7 @@ import sys
 import table1_cells
 
 METHODS = ("joint", "independent", "svpg")
-FINAL_WINDOW = 10  # as `FINAL_WINDOW` in xtask/src/experiments/svpg.rs
+FINAL_WINDOW = 10  # as `FINAL_WINDOW` in crates/stein-svpg/src/experiments.rs
 
 
 def load(folder):

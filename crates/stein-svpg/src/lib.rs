@@ -23,6 +23,8 @@
 pub mod algorithm;
 pub mod checkpoint;
 pub mod error;
+#[cfg(feature = "experiments")]
+pub mod experiments;
 pub mod metrics;
 pub mod params;
 pub mod presets;

@@ -6,12 +6,9 @@
 //! are a function of the cells, the commit and the canonical command, so a
 //! resumed, sharded or merged sweep writes the same bytes as an uninterrupted one.
 
-use crate::error::{Result, XtaskError};
-use crate::experiments::Metric;
-use crate::sweep::{write_atomic, Finished};
-use plotters::coord::types::RangedCoordf64;
-use plotters::coord::Shift;
-use plotters::prelude::*;
+use crate::error::{Result, SweepError};
+use crate::experiment::{Finished, Metric};
+use crate::store::{self, write_atomic};
 use serde_json::{json, Map, Value};
 use std::fmt::Write as _;
 use std::path::Path;
@@ -60,9 +57,9 @@ pub fn summary_json(f: &Finished) -> Value {
         }
     }
     json!({
-        "experiment": f.experiment.name,
-        "description": f.experiment.description,
-        "reproduces": f.experiment.paper,
+        "experiment": f.name,
+        "description": f.description,
+        "reproduces": f.paper,
         "profile": f.profile.name(),
         "seeds": f.seeds.as_slice(),
         "metrics": metrics,
@@ -136,7 +133,7 @@ fn seeds_column(f: &Finished) -> String {
 /// The body of an experiment's report; `link_prefix` goes before file names.
 fn experiment_body(f: &Finished, link_prefix: &str) -> String {
     let mut s = String::new();
-    let e = &f.experiment;
+    let e = f;
     let _ = writeln!(s, "{}\n", e.description);
     let _ = writeln!(s, "Reproduces: {}\n", e.paper);
     let _ = writeln!(
@@ -169,7 +166,7 @@ fn experiment_body(f: &Finished, link_prefix: &str) -> String {
 
 /// report.md of one experiment.
 pub fn experiment_markdown(f: &Finished) -> String {
-    format!("# {}\n\n{}", f.experiment.name, experiment_body(f, ""))
+    format!("# {}\n\n{}", f.name, experiment_body(f, ""))
 }
 
 /// Where a report comes from: the commit and the command that reproduces it.
@@ -188,7 +185,7 @@ fn all_metrics_markdown(done: &[Finished]) -> String {
     );
     for f in done {
         for m in &f.outcome.metrics {
-            let _ = write!(s, "| {} {}", f.experiment.name, metric_row(m));
+            let _ = write!(s, "| {} {}", f.name, metric_row(m));
         }
     }
     s
@@ -205,7 +202,7 @@ pub fn joint_markdown(done: &[Finished], prov: &Provenance) -> String {
         let _ = writeln!(
             s,
             "| [{0}](#{0}) | {1} | {2} | {3}/{4} |",
-            f.experiment.name,
+            f.name,
             f.profile.name(),
             seeds_column(f),
             p,
@@ -215,13 +212,8 @@ pub fn joint_markdown(done: &[Finished], prov: &Provenance) -> String {
     s.push_str("\n## Every metric\n\n");
     s.push_str(&all_metrics_markdown(done));
     for f in done {
-        let prefix = format!("{}/", f.experiment.name);
-        let _ = write!(
-            s,
-            "\n## {}\n\n{}",
-            f.experiment.name,
-            experiment_body(f, &prefix)
-        );
+        let prefix = format!("{}/", f.name);
+        let _ = write!(s, "\n## {}\n\n{}", f.name, experiment_body(f, &prefix));
     }
     s
 }
@@ -312,7 +304,7 @@ pub fn joint_html(out: &Path, done: &[Finished], prov: &Provenance) -> Result<St
         let _ = writeln!(
             s,
             "<tr><td><a href=\"#{0}\">{0}</a></td><td>{1}</td><td>{2}</td><td>{3}/{4}</td></tr>",
-            f.experiment.name,
+            f.name,
             f.profile.name(),
             html_text(&seeds_column(f)),
             p,
@@ -322,17 +314,12 @@ pub fn joint_html(out: &Path, done: &[Finished], prov: &Provenance) -> Result<St
     s.push_str("</table>\n<h2>Every metric</h2>\n<table><tr><th>experiment</th><th>metric</th><th>measured</th><th>paper</th><th>threshold</th><th>pass</th></tr>\n");
     for f in done {
         for m in &f.outcome.metrics {
-            let _ = writeln!(
-                s,
-                "<tr><td>{}</td>{}</tr>",
-                f.experiment.name,
-                metric_cells_html(m)
-            );
+            let _ = writeln!(s, "<tr><td>{}</td>{}</tr>", f.name, metric_cells_html(m));
         }
     }
     s.push_str("</table>\n");
     for f in done {
-        let e = &f.experiment;
+        let e = f;
         let _ = writeln!(s, "<h2 id=\"{0}\">{0}</h2>", e.name);
         let _ = writeln!(
             s,
@@ -366,7 +353,7 @@ pub fn joint_html(out: &Path, done: &[Finished], prov: &Provenance) -> Result<St
                 .or(file.ends_with(".svg").then_some("image/svg+xml"))
             {
                 let path = out.join(e.name).join(file);
-                let bytes = std::fs::read(&path).map_err(XtaskError::io(&path))?;
+                let bytes = std::fs::read(&path).map_err(SweepError::io(&path))?;
                 let _ = writeln!(
                     s,
                     "<p><img alt=\"{}\" src=\"data:{mime};base64,{}\"></p>",
@@ -412,203 +399,9 @@ pub fn one_line(f: &Finished) -> String {
         .collect();
     format!(
         "{}: thresholds {p}/{t} passed: {}",
-        f.experiment.name,
+        f.name,
         figures.join(" ")
     )
-}
-
-fn plot_err<E: std::fmt::Display>(path: &Path) -> impl Fn(E) -> XtaskError + '_ {
-    move |e| XtaskError::Plot {
-        path: path.to_path_buf(),
-        reason: e.to_string(),
-    }
-}
-
-/// Registers the system's sans-serif font (found by font-kit, as plotters'
-/// `ttf` feature finds it) as plotters' `"sans-serif"`, once; false if there is
-/// none. Plotters draws it through ab_glyph: its `ttf` path rasterises each
-/// glyph through font-kit, whose blit clips a glyph that starts left of its
-/// origin without offsetting the source, so the glyph loses its rightmost
-/// pixel column and moves one pixel right. DejaVu Sans' J, j, T and Y start
-/// there at every size, and at legend sizes J's stem is that column: "Joint"
-/// read ",oint".
-fn sans_serif_registered() -> bool {
-    static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *REGISTERED.get_or_init(|| {
-        use font_kit::{family_name::FamilyName, properties::Properties, source::SystemSource};
-        let font = SystemSource::new()
-            .select_best_match(&[FamilyName::SansSerif], &Properties::new())
-            .ok()
-            .and_then(|handle| handle.load().ok());
-        let Some(bytes) = font.and_then(|f| f.copy_font_data()) else {
-            return false;
-        };
-        // Plotters keeps a registered font for the process's life.
-        let bytes: &'static [u8] = Box::leak(bytes.to_vec().into_boxed_slice());
-        plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok()
-    })
-}
-
-/// Draws into a PNG at `path` (through a temporary file). `draw` gets the whole
-/// area and whether to draw text; when text fails (no usable font) the plot is
-/// drawn again without it. Returns whether text was drawn.
-pub fn png(
-    path: &Path,
-    size: (u32, u32),
-    draw: impl Fn(&DrawingArea<BitMapBackend, Shift>, bool) -> std::result::Result<(), String>,
-) -> Result<bool> {
-    let mut text = sans_serif_registered();
-    stein_nn::write_atomic_with(path, |tmp| {
-        let attempt = |text: bool| -> std::result::Result<(), String> {
-            let root = BitMapBackend::new(tmp, size).into_drawing_area();
-            root.fill(&WHITE).map_err(|e| e.to_string())?;
-            draw(&root, text)?;
-            root.present().map_err(|e| e.to_string())
-        };
-        if !text || attempt(true).is_err() {
-            text = false;
-            attempt(false).map_err(std::io::Error::other)?;
-        }
-        Ok::<(), std::io::Error>(())
-    })
-    .map_err(plot_err(path))?;
-    Ok(text)
-}
-
-/// A chart of the report's plots: f64 on both axes, drawn to a PNG.
-pub type Chart<'a, 'b> =
-    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
-
-/// The axes of a chart, without a grid: about `ticks` ticks per axis, written
-/// as a reader writes them ([`tick_label`]), and the axes' descriptions if
-/// given; without `text` (no usable font), the axes are not drawn.
-pub fn draw_axes(
-    chart: &mut Chart,
-    text: bool,
-    ticks: usize,
-    desc: Option<(&str, &str)>,
-) -> std::result::Result<(), String> {
-    let mut mesh = chart.configure_mesh();
-    mesh.disable_mesh()
-        .x_labels(ticks)
-        .y_labels(ticks)
-        .x_label_formatter(&|v| tick_label(*v))
-        .y_label_formatter(&|v| tick_label(*v));
-    match (text, desc) {
-        (false, _) => {
-            mesh.disable_x_axis().disable_y_axis();
-        }
-        (true, Some((x, y))) => {
-            mesh.x_desc(x).y_desc(y);
-        }
-        (true, None) => {}
-    }
-    mesh.draw().map_err(|e| e.to_string())
-}
-
-/// One histogram panel: a title and the samples.
-pub struct HistPanel {
-    pub title: String,
-    pub samples: Vec<f64>,
-}
-
-/// Histograms (normalised to densities) of 1-D samples over a density curve, one
-/// panel per entry on a `rows x cols` grid.
-pub fn histogram_panels(
-    path: &Path,
-    grid: (usize, usize),
-    panels: &[HistPanel],
-    density: &dyn Fn(f64) -> f64,
-    x_range: (f64, f64),
-    y_max: f64,
-    bins: usize,
-) -> Result<bool> {
-    let (rows, cols) = grid;
-    let size = (360 * cols as u32, 280 * rows as u32);
-    png(path, size, |root, text| {
-        let areas = root.split_evenly((rows, cols));
-        for (area, panel) in areas.iter().zip(panels) {
-            let mut builder = ChartBuilder::on(area);
-            builder.margin(8);
-            if text {
-                builder
-                    .caption(&panel.title, ("sans-serif", 18))
-                    .x_label_area_size(24)
-                    .y_label_area_size(36);
-            }
-            let mut chart = builder
-                .build_cartesian_2d(x_range.0..x_range.1, 0.0..y_max)
-                .map_err(|e| e.to_string())?;
-            draw_axes(&mut chart, text, 8, None)?;
-            let width = (x_range.1 - x_range.0) / bins as f64;
-            let mut counts = vec![0usize; bins];
-            for &v in &panel.samples {
-                let b = ((v - x_range.0) / width).floor();
-                if b >= 0.0 && (b as usize) < bins {
-                    counts[b as usize] += 1;
-                }
-            }
-            let n = panel.samples.len().max(1) as f64;
-            chart
-                .draw_series(counts.iter().enumerate().map(|(b, &c)| {
-                    let x0 = x_range.0 + b as f64 * width;
-                    let h = (c as f64 / (n * width)).min(y_max);
-                    Rectangle::new([(x0, 0.0), (x0 + width, h)], BLUE.mix(0.45).filled())
-                }))
-                .map_err(|e| e.to_string())?;
-            let steps = 400;
-            chart
-                .draw_series(LineSeries::new(
-                    (0..=steps).map(|i| {
-                        let x = x_range.0 + (x_range.1 - x_range.0) * i as f64 / steps as f64;
-                        (x, density(x).min(y_max))
-                    }),
-                    RED.stroke_width(2),
-                ))
-                .map_err(|e| e.to_string())?;
-        }
-        Ok(())
-    })
-}
-
-/// A scatter plot of 2-D samples with marked centres, on a square range.
-pub fn scatter(
-    path: &Path,
-    title: &str,
-    points: &[(f64, f64)],
-    centres: &[(f64, f64)],
-    range: f64,
-) -> Result<bool> {
-    png(path, (560, 560), |root, text| {
-        let mut builder = ChartBuilder::on(root);
-        builder.margin(10);
-        if text {
-            builder
-                .caption(title, ("sans-serif", 18))
-                .x_label_area_size(28)
-                .y_label_area_size(36);
-        }
-        let mut chart = builder
-            .build_cartesian_2d(-range..range, -range..range)
-            .map_err(|e| e.to_string())?;
-        draw_axes(&mut chart, text, 10, None)?;
-        chart
-            .draw_series(
-                points
-                    .iter()
-                    .filter(|(x, y)| x.abs() < range && y.abs() < range)
-                    .map(|&p| Circle::new(p, 2, BLUE.mix(0.5).filled())),
-            )
-            .map_err(|e| e.to_string())?;
-        chart
-            .draw_series(
-                centres
-                    .iter()
-                    .map(|&p| Cross::new(p, 7, RED.stroke_width(3))),
-            )
-            .map_err(|e| e.to_string())?;
-        Ok(())
-    })
 }
 
 /// The guide's results page: `from/report.md` written to `to` with a line on
@@ -631,16 +424,16 @@ pub fn results_page(from: &Path, paper: Option<&Path>, to: &Path) -> Result<()> 
 
 /// A JSON file's contents, or a usage error naming the file.
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
-    let bytes = std::fs::read(path).map_err(XtaskError::io(path))?;
+    let bytes = std::fs::read(path).map_err(SweepError::io(path))?;
     serde_json::from_slice(&bytes)
-        .map_err(|e| XtaskError::Usage(format!("{}: {e}", path.display())))
+        .map_err(|e| SweepError::Usage(format!("{}: {e}", path.display())))
 }
 
 /// Reads `dir/NAME/summary.json` of every experiment the sweep in `dir` ran
 /// (its manifest, `sweep.json`), skipping experiments without a summary yet.
 fn summaries(dir: &Path) -> Result<Vec<(String, Value)>> {
     let mut out = Vec::new();
-    for name in crate::read_manifest(dir)?.experiments {
+    for name in crate::manifest::read_manifest(dir)?.experiments {
         let path = dir.join(&name).join("summary.json");
         if path.is_file() {
             let summary = read_json(&path)?;
@@ -716,7 +509,7 @@ fn profile_comparison(quick: &Path, paper: &Path) -> Result<String> {
 fn read_report(dir: &Path) -> Result<String> {
     let src = dir.join("report.md");
     std::fs::read_to_string(&src).map_err(|e| {
-        XtaskError::Usage(format!(
+        SweepError::Usage(format!(
             "{}: {e} (run `cargo xtask reproduce` first, or pass the sweep's folder)",
             src.display()
         ))
@@ -749,9 +542,9 @@ fn page_body(report: &str, from: &Path, docs: &Path, plots: &Path, suffix: &str)
                     None => {
                         let dest = plots.join(target);
                         if let Some(dir) = dest.parent() {
-                            std::fs::create_dir_all(dir).map_err(XtaskError::io(dir))?;
+                            std::fs::create_dir_all(dir).map_err(SweepError::io(dir))?;
                         }
-                        std::fs::copy(&origin, &dest).map_err(XtaskError::io(&origin))?;
+                        std::fs::copy(&origin, &dest).map_err(SweepError::io(&origin))?;
                         dest.strip_prefix(docs).unwrap_or(&dest).to_path_buf()
                     }
                 };
@@ -839,7 +632,7 @@ fn paper_section(dir: &Path, docs: &Path) -> Result<String> {
 fn wall_time_table(dir: &Path) -> Result<String> {
     let mut rows = String::new();
     let mut entries: Vec<_> = std::fs::read_dir(dir)
-        .map_err(XtaskError::io(dir))?
+        .map_err(SweepError::io(dir))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.join("cells").is_dir())
         .collect();
@@ -849,8 +642,8 @@ fn wall_time_table(dir: &Path) -> Result<String> {
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
-        let cells = crate::sweep::stored_cells(dir, &name)?.len();
-        let path = exp.join(crate::sweep::CELL_SECONDS_FILE);
+        let cells = store::stored_cells(dir, &name)?.len();
+        let path = exp.join(store::CELL_SECONDS_FILE);
         let times: std::collections::BTreeMap<String, f64> = if path.is_file() {
             read_json(&path)?
         } else {
@@ -882,162 +675,9 @@ fn wall_time_table(dir: &Path) -> Result<String> {
     ))
 }
 
-/// One learning curve: the mean over seeds with a band (e.g. min to max).
-pub struct Curve {
-    pub label: String,
-    /// `(x, mean, low, high)` per point.
-    pub points: Vec<(f64, f64, f64, f64)>,
-}
-
-impl Curve {
-    /// The mean, min and max over seeds of per-seed series `runs[seed][i]` at
-    /// `x[i]`; points where no seed has a finite value are left out.
-    pub fn over_seeds(label: &str, x: &[f64], runs: &[Vec<f64>]) -> Self {
-        let points = x
-            .iter()
-            .enumerate()
-            .filter_map(|(i, &xi)| {
-                let v: Vec<f64> = runs
-                    .iter()
-                    .filter_map(|r| r.get(i).copied())
-                    .filter(|v| v.is_finite())
-                    .collect();
-                if v.is_empty() {
-                    return None;
-                }
-                let mean = v.iter().sum::<f64>() / v.len() as f64;
-                let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
-                let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                Some((xi, mean, lo, hi))
-            })
-            .collect();
-        Curve {
-            label: label.to_string(),
-            points,
-        }
-    }
-}
-
-/// An axis tick as a reader writes it: whole numbers without a decimal point,
-/// thousands as `k` (`100000` as `100k`), others to four significant figures
-/// without trailing zeros.
-pub fn tick_label(v: f64) -> String {
-    let whole = (v - v.round()).abs() < 1e-9 * v.abs().max(1.0);
-    if whole && v.abs() >= 10_000.0 && (v / 1000.0).fract() == 0.0 {
-        format!("{}k", (v / 1000.0) as i64)
-    } else if whole {
-        format!("{}", v.round() as i64)
-    } else {
-        let s = fmt_num(v);
-        if s.contains('.') && !s.contains('e') {
-            s.trim_end_matches('0').to_string()
-        } else {
-            s
-        }
-    }
-}
-
-/// Learning curves, one panel per `(title, curves)`, side by side: each curve
-/// its mean as a line over a translucent band.
-pub fn curve_panels(
-    path: &Path,
-    panels: &[(String, Vec<Curve>)],
-    x_label: &str,
-    y_label: &str,
-) -> Result<bool> {
-    const COLOURS: [RGBColor; 6] = [
-        RGBColor(31, 119, 180),
-        RGBColor(255, 127, 14),
-        RGBColor(44, 160, 44),
-        RGBColor(214, 39, 40),
-        RGBColor(148, 103, 189),
-        RGBColor(140, 86, 75),
-    ];
-    let size = (480 * panels.len().max(1) as u32, 360);
-    png(path, size, |root, text| {
-        let areas = root.split_evenly((1, panels.len().max(1)));
-        for (area, (title, curves)) in areas.iter().zip(panels) {
-            let all = curves.iter().flat_map(|c| c.points.iter());
-            let (mut x0, mut x1, mut y0, mut y1) = (
-                f64::INFINITY,
-                f64::NEG_INFINITY,
-                f64::INFINITY,
-                f64::NEG_INFINITY,
-            );
-            for &(x, _, lo, hi) in all {
-                x0 = x0.min(x);
-                x1 = x1.max(x);
-                y0 = y0.min(lo);
-                y1 = y1.max(hi);
-            }
-            if !(x0.is_finite() && y0.is_finite()) {
-                continue;
-            }
-            if x1 <= x0 {
-                x1 = x0 + 1.0;
-            }
-            let pad = ((y1 - y0) * 0.05).max(1e-6);
-            let mut builder = ChartBuilder::on(area);
-            builder.margin(10);
-            if text {
-                builder
-                    .caption(title, ("sans-serif", 18))
-                    .x_label_area_size(40)
-                    .y_label_area_size(60);
-            }
-            let mut chart = builder
-                .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))
-                .map_err(|e| e.to_string())?;
-            draw_axes(&mut chart, text, 6, Some((x_label, y_label)))?;
-            for (k, c) in curves.iter().enumerate() {
-                let colour = COLOURS[k % COLOURS.len()];
-                let mut band: Vec<(f64, f64)> = c.points.iter().map(|p| (p.0, p.3)).collect();
-                band.extend(c.points.iter().rev().map(|p| (p.0, p.2)));
-                chart
-                    .draw_series(std::iter::once(Polygon::new(
-                        band,
-                        colour.mix(0.2).filled(),
-                    )))
-                    .map_err(|e| e.to_string())?;
-                let line = chart
-                    .draw_series(LineSeries::new(
-                        c.points.iter().map(|p| (p.0, p.1)),
-                        colour.stroke_width(2),
-                    ))
-                    .map_err(|e| e.to_string())?;
-                if text {
-                    line.label(c.label.clone()).legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
-                    });
-                }
-            }
-            if text {
-                chart
-                    .configure_series_labels()
-                    .background_style(WHITE.mix(0.8))
-                    .border_style(BLACK)
-                    .position(SeriesLabelPosition::LowerRight)
-                    .draw()
-                    .map_err(|e| e.to_string())?;
-            }
-        }
-        Ok(())
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn ticks_read_as_whole_numbers_where_they_are() {
-        assert_eq!(tick_label(100.0), "100");
-        assert_eq!(tick_label(-200.0), "-200");
-        assert_eq!(tick_label(100_000.0), "100k");
-        assert_eq!(tick_label(12_500.0), "12500");
-        assert_eq!(tick_label(0.25), "0.25");
-        assert_eq!(tick_label(0.0), "0");
-    }
 
     #[test]
     fn numbers_keep_four_significant_figures() {
@@ -1102,7 +742,7 @@ mod tests {
             std::fs::write(paper.join("exp-a").join("cells").join(c), b"{}").unwrap();
         }
         std::fs::write(
-            paper.join("exp-a").join(crate::sweep::CELL_SECONDS_FILE),
+            paper.join("exp-a").join(store::CELL_SECONDS_FILE),
             br#"{"c0-x-s0": 60.0, "c0-x-s1": 180.0}"#,
         )
         .unwrap();

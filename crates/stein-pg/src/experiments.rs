@@ -3,16 +3,16 @@
 //! Stable-Baselines3's A2C and PPO at the same settings beside them (a
 //! committed fixture, `crates/stein-pg/scripts/sb3_reference.py`).
 
-use super::{Experiment, Metric, Outcome, Table};
-use crate::error::{Result, XtaskError};
-use crate::report::{curve_panels, Curve};
-use crate::sweep::{mean_std, RunCtx};
-use serde::{Deserialize, Serialize};
-use stein_envs::OWN_STARTS_STRIDE;
-use stein_pg::{
+use crate::{
     binned_returns, evaluate, train_a2c, train_ppo, train_reinforce, A2cParams, PpoParams,
     ReinforceParams, TrainReport,
 };
+use serde::{Deserialize, Serialize};
+use stein_envs::OWN_STARTS_STRIDE;
+use stein_sweep::plot::{curve_panels, Curve};
+use stein_sweep::{mean_std, RunCtx};
+use stein_sweep::{Experiment, Metric, Outcome, Table};
+use stein_sweep::{Result, SweepError};
 
 /// The experiments of this family.
 pub fn experiments() -> Vec<Experiment> {
@@ -24,8 +24,8 @@ pub fn experiments() -> Vec<Experiment> {
     }]
 }
 
-fn pg_err(e: stein_pg::PgError) -> XtaskError {
-    XtaskError::Library(format!("stein-pg: {e}"))
+fn pg_err(e: crate::PgError) -> SweepError {
+    SweepError::Library(format!("stein-pg: {e}"))
 }
 
 /// Points of a learning curve (bins of the run's env steps).
@@ -169,7 +169,7 @@ fn pg_sanity(ctx: &RunCtx) -> Result<Outcome> {
     let sb3: Sb3Fixture = serde_json::from_str(SB3_FIXTURE)?;
     let scored = &sb3.meta.evaluation;
     if (scored.episodes, scored.stride) != (EVAL_EPISODES, OWN_STARTS_STRIDE) {
-        return Err(XtaskError::Sweep(format!(
+        return Err(SweepError::Sweep(format!(
             "pg-sanity: the Stable-Baselines3 fixture was scored on {} episodes at stride {}, pg-sanity scores {EVAL_EPISODES} at stride {OWN_STARTS_STRIDE}; run crates/stein-pg/scripts/sb3_reference.py again",
             scored.episodes, scored.stride
         )));

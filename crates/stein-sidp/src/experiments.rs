@@ -25,10 +25,8 @@
 //!   the goal) and `{method}_at_goal` (particles whose path reaches it). Plot
 //!   `maze_paths.png`: every particle's path, one panel per method and seed.
 
-use super::{Experiment, Metric, Outcome, Table};
-use crate::error::{Result, XtaskError};
-use crate::report::{curve_panels, png, Curve};
-use crate::sweep::RunCtx;
+use crate::presets::{self, EpisodicSize};
+use crate::{JsParams, JsRepulsion, OmegaSchedule, SelfImitation, Sil};
 use candle_core::{Device, Tensor};
 use plotters::prelude::*;
 use rand::Rng;
@@ -40,9 +38,11 @@ use stein_envs::wrappers::EpisodicReward;
 use stein_envs::{registry, Action, Env, Route, VecEnv};
 use stein_nn::AdamParams;
 use stein_pg::{evaluate, Agent, EpisodeEnd};
-use stein_sidp::presets::{self, EpisodicSize};
-use stein_sidp::{JsParams, JsRepulsion, OmegaSchedule, SelfImitation, Sil};
 use stein_svpg::{Method, Sampling, Svpg, SvpgParams};
+use stein_sweep::plot::{curve_panels, png, Curve};
+use stein_sweep::RunCtx;
+use stein_sweep::{Experiment, Metric, Outcome, Table};
+use stein_sweep::{Result, SweepError};
 
 /// The experiments of this family.
 pub fn experiments() -> Vec<Experiment> {
@@ -64,8 +64,8 @@ pub fn experiments() -> Vec<Experiment> {
 
 /// A library's error (exit 1): these come from the crates, not from the
 /// command line.
-fn err<E: std::fmt::Display>(what: &'static str) -> impl Fn(E) -> XtaskError {
-    move |e| XtaskError::Library(format!("{what}: {e}"))
+fn err<E: std::fmt::Display>(what: &'static str) -> impl Fn(E) -> SweepError {
+    move |e| SweepError::Library(format!("{what}: {e}"))
 }
 
 // ---------------------------------------------------------------- episodic
@@ -209,7 +209,7 @@ fn episodic(ctx: &RunCtx) -> Result<Outcome> {
                     .and_then(|m| m.strip_prefix('_'))
                     .map(|m| (t, m))
             })
-            .ok_or_else(|| XtaskError::Usage(format!("unknown config {config}")))?;
+            .ok_or_else(|| SweepError::Usage(format!("unknown config {config}")))?;
         let c = episodic_cell(task, method, seed, &scale)?;
         ctx.progress.inc(1);
         Ok(c)

@@ -12,13 +12,14 @@
 //! config's `rho` is its cells' recorded settings, so that a test can change
 //! them and see the stale cells recomputed.
 
-use super::{Experiment, Metric, Outcome, Table};
-use crate::error::{Result, XtaskError};
-use crate::report::scatter;
-use crate::sweep::{seeded_rng, write_atomic, GridOptions, RunCtx, SameAs};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
+use stein_sweep::plot::scatter;
+use stein_sweep::store::write_atomic;
+use stein_sweep::{seeded_rng, GridOptions, RunCtx, SameAs};
+use stein_sweep::{Experiment, Metric, Outcome, Table};
+use stein_sweep::{Result, SweepError};
 
 /// Whether the test-only experiments are registered.
 pub fn enabled() -> bool {
@@ -88,14 +89,14 @@ fn chain(ctx: &RunCtx, config: &str, seed: u64, rng: &mut ChaCha8Rng) -> Result<
     let ckpt = ctx.cell_dir(config, seed)?.join("checkpoint.json");
     let mut path = vec![0.0];
     if ckpt.exists() {
-        let bytes = std::fs::read(&ckpt).map_err(XtaskError::io(&ckpt))?;
+        let bytes = std::fs::read(&ckpt).map_err(SweepError::io(&ckpt))?;
         // Exact (the workspace's float_roundtrip): a resumed chain must
         // continue the same numbers.
         let c: Checkpoint = serde_json::from_slice(&bytes)?;
         let pos: u128 = c
             .word_pos
             .parse()
-            .map_err(|_| XtaskError::Sweep(format!("{}: bad word_pos", ckpt.display())))?;
+            .map_err(|_| SweepError::Sweep(format!("{}: bad word_pos", ckpt.display())))?;
         rng.set_word_pos(pos);
         path = c.path;
         eprintln!("{} {config}/{seed}: resumed from step {}", ctx.name, c.step);

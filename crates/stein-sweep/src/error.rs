@@ -1,18 +1,16 @@
-//! The error type of xtask.
+//! The error type of the sweep engine.
 
 use std::path::PathBuf;
 
 /// Everything that can stop a command.
 #[derive(Debug, thiserror::Error)]
-pub enum XtaskError {
+pub enum SweepError {
     /// Bad command-line input (unknown experiment, bad value): exit code 2.
     #[error("{0}")]
     Usage(String),
     /// A library crate's error while running (exit code 1), with the crate's name.
     #[error("{0}")]
     Library(String),
-    #[error("stein-ops: {0}")]
-    Ops(#[from] stein_ops::OpsError),
     #[error("stein-kernels: {0}")]
     Kernel(#[from] stein_kernels::KernelError),
     #[error("candle: {0}")]
@@ -44,20 +42,20 @@ pub enum XtaskError {
     NonFinite { what: String },
 }
 
-impl XtaskError {
+impl SweepError {
     /// The process exit code for this error.
     pub fn exit_code(&self) -> i32 {
         match self {
-            XtaskError::Usage(_) => 2,
+            SweepError::Usage(_) => 2,
             _ => 1,
         }
     }
 
-    pub fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> XtaskError {
+    pub fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> SweepError {
         let path = path.into();
-        move |source| XtaskError::Io { path, source }
+        move |source| SweepError::Io { path, source }
     }
 }
 
-/// Result alias of xtask.
-pub type Result<T> = std::result::Result<T, XtaskError>;
+/// Result alias of the sweep engine.
+pub type Result<T> = std::result::Result<T, SweepError>;

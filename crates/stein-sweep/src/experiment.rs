@@ -1,77 +1,11 @@
-//! The registry of experiments and what an experiment returns.
-//!
-//! An experiment wires a crate's public API to a target or an environment and
-//! records what it returns: metrics (averaged over seeds), the paper's figures under
-//! the same keys, and the thresholds of the "Done when". To add a family,
-//! write `experiments/<family>.rs` with a `pub fn experiments() -> Vec<Experiment>`
-//! and append it in [`registry`].
+//! What an experiment reports: metrics with the paper's figures and the
+//! thresholds they are held to, a table of rows, notes and plots; the profile
+//! it runs at; and a finished experiment's outcome with its run's facts.
 
-pub mod bayes;
-pub mod pg;
-pub mod selftest;
-pub mod sidp;
-pub mod sql;
-pub mod svgd;
-pub mod svpg;
-
-use crate::error::Result;
-use crate::sweep::RunCtx;
+use crate::numeric::PathCounts;
+use crate::seeds::SeedSet;
+use serde::{Deserialize, Serialize};
 use serde_json::Value;
-
-/// A registered experiment.
-#[derive(Clone, Copy)]
-pub struct Experiment {
-    /// The name on the command line (`cargo xtask reproduce NAME`).
-    pub name: &'static str,
-    /// One line: what it runs.
-    pub description: &'static str,
-    /// The published result it reproduces.
-    pub paper: &'static str,
-    /// Runs every seed of the context's profile and returns the aggregated outcome.
-    pub run: fn(&RunCtx) -> Result<Outcome>,
-}
-
-/// Every experiment, in the order `list` and `reproduce` use.
-pub fn registry() -> Vec<Experiment> {
-    let mut all = Vec::new();
-    all.extend(svgd::experiments());
-    all.extend(bayes::experiments());
-    all.extend(pg::experiments());
-    all.extend(svpg::experiments());
-    all.extend(sql::experiments());
-    all.extend(sidp::experiments());
-    if selftest::enabled() {
-        all.extend(selftest::experiments());
-    }
-    all
-}
-
-/// Whether `name` is a test-only experiment (registered with `STEINRL_SELFTEST=1`).
-pub fn is_hidden(name: &str) -> bool {
-    selftest::experiments().iter().any(|e| e.name == name)
-}
-
-/// Looks experiments up by name; unknown names are returned as the error.
-pub fn select(names: &[String]) -> std::result::Result<Vec<Experiment>, Vec<String>> {
-    let all = registry();
-    if names.is_empty() {
-        return Ok(all);
-    }
-    let mut chosen = Vec::new();
-    let mut unknown = Vec::new();
-    for n in names {
-        match all.iter().find(|e| e.name == n) {
-            Some(e) if !chosen.iter().any(|c: &Experiment| c.name == e.name) => chosen.push(*e),
-            Some(_) => {}
-            None => unknown.push(n.clone()),
-        }
-    }
-    if unknown.is_empty() {
-        Ok(chosen)
-    } else {
-        Err(unknown)
-    }
-}
 
 /// How a measured value is compared with a threshold.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -139,7 +73,7 @@ impl Metric {
 
     /// The mean and standard deviation of per-seed values.
     pub fn over_seeds(key: &str, values: &[f64], about: &str) -> Self {
-        let (m, s) = crate::sweep::mean_std(values);
+        let (m, s) = mean_std(values);
         Metric {
             spread: (values.len() > 1).then_some(s),
             ..Metric::new(key, m, about)
@@ -228,26 +162,80 @@ impl Outcome {
     }
 }
 
+/// The scale an experiment runs at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Profile {
+    /// Minutes on a laptop: reduced iterations where the paper's scale is large.
+    Quick,
+    /// The published scale.
+    Paper,
+}
+
+impl Profile {
+    pub fn name(self) -> &'static str {
+        match self {
+            Profile::Quick => "quick",
+            Profile::Paper => "paper",
+        }
+    }
+
+    /// Seeds run when `--seeds` is not given: `0..3` (quick) or `0..10` (paper).
+    pub fn default_seeds(self) -> SeedSet {
+        let n = match self {
+            Profile::Quick => 3,
+            Profile::Paper => 10,
+        };
+        SeedSet::first(n)
+    }
+
+    /// `quick` or `paper` depending on the profile.
+    pub fn pick<T>(self, quick: T, paper: T) -> T {
+        match self {
+            Profile::Quick => quick,
+            Profile::Paper => paper,
+        }
+    }
+}
+
+/// Mean and (sample) standard deviation; the deviation of one value is 0.
+pub fn mean_std(v: &[f64]) -> (f64, f64) {
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    if v.len() < 2 {
+        return (m, 0.0);
+    }
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
+    (m, var.sqrt())
+}
+
+/// One experiment's outcome with its run's facts.
+pub struct Finished {
+    /// The experiment's name, description and the result it reproduces.
+    pub name: &'static str,
+    pub description: &'static str,
+    pub paper: &'static str,
+    pub profile: Profile,
+    /// The seeds its cells ran.
+    pub seeds: SeedSet,
+    /// How many of its cells each numeric path made.
+    pub numeric_paths: PathCounts,
+    pub outcome: Outcome,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn names_are_unique_and_selectable() {
-        let all = registry();
-        let mut names: Vec<&str> = all.iter().map(|e| e.name).collect();
-        names.sort();
-        names.dedup();
-        assert_eq!(names.len(), all.len());
-        let picked = select(&["svgd-gmm1d".into(), "svgd-gmm1d".into()])
-            .ok()
-            .unwrap();
-        assert_eq!(picked.len(), 1);
-        assert_eq!(
-            select(&["nope".into()]).err(),
-            Some(vec!["nope".to_string()])
-        );
-        assert_eq!(select(&[]).ok().map(|v| v.len()), Some(all.len()));
+    fn mean_std_of_small_sets() {
+        assert_eq!(mean_std(&[2.0]), (2.0, 0.0));
+        let (m, s) = mean_std(&[1.0, 3.0]);
+        assert_eq!(m, 2.0);
+        assert!((s - 2f64.sqrt()).abs() < 1e-12);
     }
 
     #[test]

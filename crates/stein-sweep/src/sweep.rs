@@ -25,11 +25,14 @@
 //! file holds the same bytes as if it had computed the cell itself, so the
 //! report is the same either way.
 
-use crate::error::{Result, XtaskError};
-use crate::experiments::{Experiment, Outcome};
+use crate::error::{Result, SweepError};
+use crate::experiment::{Finished, Outcome, Profile};
 use crate::numeric::{NumericPath, PathCounts};
 use crate::report;
 use crate::seeds::SeedSet;
+use crate::store::{
+    move_aside, move_aside_as, record_cell_seconds, remove_temp_files, write_atomic,
+};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -40,42 +43,6 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Instant;
-
-/// The scale an experiment runs at.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Profile {
-    /// Minutes on a laptop: reduced iterations where the paper's scale is large.
-    Quick,
-    /// The published scale.
-    Paper,
-}
-
-impl Profile {
-    pub fn name(self) -> &'static str {
-        match self {
-            Profile::Quick => "quick",
-            Profile::Paper => "paper",
-        }
-    }
-
-    /// Seeds run when `--seeds` is not given: `0..3` (quick) or `0..10` (paper).
-    pub fn default_seeds(self) -> SeedSet {
-        let n = match self {
-            Profile::Quick => 3,
-            Profile::Paper => 10,
-        };
-        SeedSet::first(n)
-    }
-
-    /// `quick` or `paper` depending on the profile.
-    pub fn pick<T>(self, quick: T, paper: T) -> T {
-        match self {
-            Profile::Quick => quick,
-            Profile::Paper => paper,
-        }
-    }
-}
 
 /// Shard `index` (1-based) of `count`: `--shard K/N`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -152,15 +119,6 @@ struct CellFile<T> {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     numeric_path: Option<NumericPath>,
     value: T,
-}
-
-/// The header of a stored cell, read without its value (validation, merge).
-#[derive(Deserialize)]
-pub struct CellHeader {
-    pub experiment: String,
-    pub profile: Profile,
-    #[serde(default)]
-    pub numeric_path: Option<NumericPath>,
 }
 
 /// The book-keeping of one experiment's cells in one run.
@@ -302,6 +260,19 @@ impl Board {
     }
 }
 
+/// A registered experiment.
+#[derive(Clone, Copy)]
+pub struct Experiment {
+    /// The name on the command line (`cargo xtask reproduce NAME`).
+    pub name: &'static str,
+    /// One line: what it runs.
+    pub description: &'static str,
+    /// The published result it reproduces.
+    pub paper: &'static str,
+    /// Runs every seed of the context's profile and returns the aggregated outcome.
+    pub run: fn(&RunCtx) -> Result<Outcome>,
+}
+
 /// What an experiment's `run` gets.
 pub struct RunCtx {
     pub name: &'static str,
@@ -353,33 +324,6 @@ fn cell_stem(call: usize, config: &str, seed: u64) -> String {
     }
 }
 
-/// Moves an unreadable file aside to `<name>.corrupt` (or `<name>.corrupt-2`,
-/// `-3`, ... if taken) and returns where it went.
-pub fn move_aside(path: &Path) -> Result<PathBuf> {
-    move_aside_as(path, "corrupt")
-}
-
-/// Moves a file aside to `<name>.<why>` (or `<name>.<why>-2`, ... if taken).
-fn move_aside_as(path: &Path, why: &str) -> Result<PathBuf> {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().to_string())
-        .unwrap_or_else(|| "cell".into());
-    let mut k = 1;
-    loop {
-        let aside = path.with_file_name(if k == 1 {
-            format!("{name}.{why}")
-        } else {
-            format!("{name}.{why}-{k}")
-        });
-        if !aside.exists() {
-            std::fs::rename(path, &aside).map_err(XtaskError::io(path))?;
-            return Ok(aside);
-        }
-        k += 1;
-    }
-}
-
 /// How one cell of a call is obtained.
 enum Source {
     /// Read back from its stored file.
@@ -405,7 +349,7 @@ impl RunCtx {
     pub fn cell_dir(&self, config: &str, seed: u64) -> Result<PathBuf> {
         let call = self.cells.calls.load(Ordering::SeqCst).saturating_sub(1);
         let dir = self.cells.work.join(cell_stem(call, config, seed));
-        std::fs::create_dir_all(&dir).map_err(XtaskError::io(&dir))?;
+        std::fs::create_dir_all(&dir).map_err(SweepError::io(&dir))?;
         Ok(dir)
     }
 
@@ -490,32 +434,30 @@ impl RunCtx {
     {
         for (i, c) in configs.iter().enumerate() {
             if c.is_empty() || configs[..i].contains(c) {
-                return Err(XtaskError::Sweep(format!(
+                return Err(SweepError::Sweep(format!(
                     "{}: over_grid needs distinct, non-empty config names (got `{c}`)",
                     self.name
                 )));
             }
         }
-        let order: Vec<&str> = crate::experiments::registry()
-            .iter()
-            .map(|e| e.name)
-            .collect();
+        let order = &self.board.names;
         if !options.settings.is_empty() && options.settings.len() != configs.len() {
-            return Err(XtaskError::Sweep(format!(
+            return Err(SweepError::Sweep(format!(
                 "{}: {} settings for {} configs",
                 self.name,
                 options.settings.len(),
                 configs.len()
             )));
         }
+        // The other experiment must run earlier in the sweep, if it runs in
+        // it at all, so that no two experiments wait for each other.
         let pos = |n: &str| order.iter().position(|&m| m == n);
         for (c, s) in options.same {
-            let earlier =
-                matches!((pos(s.experiment), pos(self.name)), (Some(a), Some(b)) if a < b);
-            if !configs.iter().any(|x| x == c) || !earlier {
-                return Err(XtaskError::Sweep(format!(
+            let later = matches!((pos(s.experiment), pos(self.name)), (Some(a), Some(b)) if a >= b);
+            if !configs.iter().any(|x| x == c) || later {
+                return Err(SweepError::Sweep(format!(
                     "{}: config `{c}` is declared the same as a cell of {}, which must be a \
-                     config of this call and an experiment registered before this one",
+                     config of this call and an experiment that runs before this one",
                     self.name, s.experiment
                 )));
             }
@@ -560,7 +502,7 @@ impl RunCtx {
     /// Loads the stored cells among `keys`, takes those declared the same as
     /// another experiment's from it when it runs in this sweep, computes this
     /// run's share of the others in parallel, and returns every value in the order
-    /// of `keys`, or [`XtaskError::CellsMissing`] when some are neither stored nor
+    /// of `keys`, or [`SweepError::CellsMissing`] when some are neither stored nor
     /// computed here.
     fn run_cells<T, R, F>(
         &self,
@@ -587,7 +529,7 @@ impl RunCtx {
             let stem = cell_stem(call, config, *seed);
             let path = self.cell_path(call, config, *seed);
             if path.exists() {
-                let bytes = std::fs::read(&path).map_err(XtaskError::io(&path))?;
+                let bytes = std::fs::read(&path).map_err(SweepError::io(&path))?;
                 let settings = settings_of(config);
                 let settings = settings.as_deref();
                 match self.decode(&path, &bytes, (self.name, call, config, *seed)) {
@@ -702,7 +644,7 @@ impl RunCtx {
             self.count_path(here);
             let work = cells.work.join(&stem);
             if work.exists() {
-                std::fs::remove_dir_all(&work).map_err(XtaskError::io(&work))?;
+                std::fs::remove_dir_all(&work).map_err(SweepError::io(&work))?;
             }
             cells.computed.fetch_add(1, Ordering::SeqCst);
             if let Ok(mut s) = cells.seconds.lock() {
@@ -753,7 +695,7 @@ impl RunCtx {
             if let Ok(mut m) = cells.missing.lock() {
                 m.extend(missing);
             }
-            return Err(XtaskError::CellsMissing {
+            return Err(SweepError::CellsMissing {
                 experiment: self.name.to_string(),
                 count: n,
             });
@@ -761,7 +703,7 @@ impl RunCtx {
         slots
             .into_iter()
             .collect::<Option<Vec<T>>>()
-            .ok_or_else(|| XtaskError::Sweep(format!("{}: a cell has no value", self.name)))
+            .ok_or_else(|| SweepError::Sweep(format!("{}: a cell has no value", self.name)))
     }
 
     /// Puts the results of [`in_order`] over the cell indices `list` into
@@ -774,7 +716,7 @@ impl RunCtx {
     ) -> Result<()> {
         for (&i, r) in list.iter().zip(results) {
             let r =
-                r.ok_or_else(|| XtaskError::Sweep(format!("{}: a cell was never run", self.name)))?;
+                r.ok_or_else(|| SweepError::Sweep(format!("{}: a cell was never run", self.name)))?;
             slots[i] = Some(r?);
         }
         Ok(())
@@ -866,7 +808,7 @@ impl RunCtx {
         (experiment, call, config, seed): (&str, usize, &str, u64),
     ) -> Result<(Option<String>, Option<NumericPath>, T)> {
         let cell: CellFile<T> = crate::cell_json::from_slice(bytes).map_err(|e| {
-            XtaskError::Sweep(format!("{}: cannot read the cell ({e})", path.display()))
+            SweepError::Sweep(format!("{}: cannot read the cell ({e})", path.display()))
         })?;
         if cell.experiment != experiment
             || cell.profile != self.profile
@@ -874,7 +816,7 @@ impl RunCtx {
             || cell.config != config
             || cell.seed != seed
         {
-            return Err(XtaskError::Sweep(format!(
+            return Err(SweepError::Sweep(format!(
                 "{}: holds cell {}/{}/call {}/`{}`/seed {}, not {experiment}/{}/call {call}/`{config}`/seed {seed}",
                 path.display(),
                 cell.experiment,
@@ -961,36 +903,6 @@ pub fn seeded_rng(name: &str, seed: u64) -> ChaCha8Rng {
     rng
 }
 
-/// Mean and (sample) standard deviation; the deviation of one value is 0.
-pub fn mean_std(v: &[f64]) -> (f64, f64) {
-    if v.is_empty() {
-        return (f64::NAN, f64::NAN);
-    }
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    if v.len() < 2 {
-        return (m, 0.0);
-    }
-    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
-    (m, var.sqrt())
-}
-
-/// Writes `bytes` to `path` whole or not at all (`stein_nn::atomic`).
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    stein_nn::write_atomic(path, bytes).map_err(XtaskError::io(path))
-}
-
-/// One experiment's outcome with its run's facts.
-pub struct Finished {
-    pub experiment: Experiment,
-    pub profile: Profile,
-    /// The seeds its cells ran.
-    pub seeds: SeedSet,
-    /// How many of its cells each numeric path made.
-    pub numeric_paths: PathCounts,
-    pub outcome: Outcome,
-}
-
 /// What a sweep runs and how.
 pub struct Sweep {
     pub experiments: Vec<Experiment>,
@@ -1024,12 +936,12 @@ enum Ran {
 /// finished experiments (empty for a shard).
 pub fn run(sweep: &Sweep) -> Result<Vec<Finished>> {
     let out = &sweep.out;
-    std::fs::create_dir_all(out).map_err(XtaskError::io(out))?;
+    std::fs::create_dir_all(out).map_err(SweepError::io(out))?;
     remove_temp_files(out)?;
     let style = ProgressStyle::with_template(
         "{prefix:>24} [{bar:30}] {pos}/{len} {elapsed_precise} eta {eta} {msg}",
     )
-    .map_err(|e| XtaskError::Sweep(format!("progress template: {e}")))?
+    .map_err(|e| SweepError::Sweep(format!("progress template: {e}")))?
     .progress_chars("=> ");
     let multi = MultiProgress::with_draw_target(ProgressDrawTarget::stderr());
     let n = sweep.experiments.len();
@@ -1099,7 +1011,7 @@ pub fn run(sweep: &Sweep) -> Result<Vec<Finished>> {
             .map(|(h, e)| match h {
                 Ok(h) => h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)),
                 Err(err) => (
-                    Err(XtaskError::Sweep(format!(
+                    Err(SweepError::Sweep(format!(
                         "{}: cannot start a thread: {err}",
                         e.name
                     ))),
@@ -1143,7 +1055,7 @@ pub fn run(sweep: &Sweep) -> Result<Vec<Finished>> {
         return Ok(Vec::new());
     }
     if !missing_all.is_empty() {
-        return Err(XtaskError::MissingCells(missing_all));
+        return Err(SweepError::MissingCells(missing_all));
     }
     report::write_joint(out, &done, &sweep.provenance)?;
     Ok(done)
@@ -1200,12 +1112,12 @@ fn run_one(
     };
     let ran = (|| -> Result<Ran> {
         for d in [&dir, &ctx.cells.dir] {
-            std::fs::create_dir_all(d).map_err(XtaskError::io(d))?;
+            std::fs::create_dir_all(d).map_err(SweepError::io(d))?;
             remove_temp_files(d)?;
         }
         let outcome = match (e.run)(&ctx) {
             Ok(o) => o,
-            Err(XtaskError::CellsMissing { .. }) => return Ok(Ran::Partial),
+            Err(SweepError::CellsMissing { .. }) => return Ok(Ran::Partial),
             Err(err) => return Err(err),
         };
         if shard {
@@ -1213,10 +1125,12 @@ fn run_one(
         }
         let work = &ctx.cells.work;
         if work.exists() {
-            std::fs::remove_dir_all(work).map_err(XtaskError::io(work))?;
+            std::fs::remove_dir_all(work).map_err(SweepError::io(work))?;
         }
         let finished = Finished {
-            experiment: *e,
+            name: e.name,
+            description: e.description,
+            paper: e.paper,
             profile: sweep.profile,
             seeds: ctx
                 .cells
@@ -1244,89 +1158,6 @@ fn run_one(
     (ran, cells)
 }
 
-/// Removes the temporary files a killed run left in `dir` (not below it).
-fn remove_temp_files(dir: &Path) -> Result<()> {
-    for e in std::fs::read_dir(dir).map_err(XtaskError::io(dir))? {
-        let p = e.map_err(XtaskError::io(dir))?.path();
-        if p.is_file()
-            && p.file_name()
-                .and_then(|n| n.to_str())
-                .is_some_and(|n| n.starts_with(stein_nn::atomic::TEMP_PREFIX))
-        {
-            std::fs::remove_file(&p).map_err(XtaskError::io(&p))?;
-        }
-    }
-    Ok(())
-}
-
-/// The file beside an experiment's `cells/` folder that keeps the seconds each
-/// computed cell took, across runs: `timing.json` holds one run only, and a
-/// sweep at the paper's scale runs over many sessions.
-pub const CELL_SECONDS_FILE: &str = "cell_seconds.json";
-
-/// Adds (or replaces) `stem`'s entry in `<cells_dir>/../cell_seconds.json`.
-/// An unreadable file is started afresh rather than failing the cell: these
-/// are timings, never results.
-fn record_cell_seconds(cells_dir: &Path, stem: &str, seconds: f64) -> Result<()> {
-    let Some(dir) = cells_dir.parent() else {
-        return Ok(());
-    };
-    let path = dir.join(CELL_SECONDS_FILE);
-    let mut map = read_cell_seconds(&path);
-    map.insert(stem.to_string(), seconds);
-    write_atomic(&path, serde_json::to_string_pretty(&map)?.as_bytes())
-}
-
-/// The cells' seconds kept in `path` (empty if absent or unreadable).
-fn read_cell_seconds(path: &Path) -> BTreeMap<String, f64> {
-    std::fs::read(path)
-        .ok()
-        .and_then(|b| serde_json::from_slice(&b).ok())
-        .unwrap_or_default()
-}
-
-/// Joins the cells' seconds of experiment `name` in the shard folders `dirs`
-/// into `out`'s, so that a merged sweep keeps every computed cell's time.
-pub fn merge_cell_seconds(out: &Path, dirs: &[PathBuf], name: &str) -> Result<()> {
-    let path = out.join(name).join(CELL_SECONDS_FILE);
-    let mut map = read_cell_seconds(&path);
-    let before = map.clone();
-    for d in dirs {
-        map.extend(read_cell_seconds(&d.join(name).join(CELL_SECONDS_FILE)));
-    }
-    if map.is_empty() || map == before {
-        return Ok(());
-    }
-    write_atomic(&path, serde_json::to_string_pretty(&map)?.as_bytes())
-}
-
-/// The header of the stored cell at `path`, or None when the file does not
-/// parse as a cell (truncated or garbled): such a cell is not done.
-pub fn read_header(path: &Path) -> Result<Option<CellHeader>> {
-    let bytes = std::fs::read(path).map_err(XtaskError::io(path))?;
-    Ok(serde_json::from_slice(&bytes).ok())
-}
-
-/// The stored cells of experiment `name` under `out` (file paths, sorted).
-pub fn stored_cells(out: &Path, name: &str) -> Result<Vec<PathBuf>> {
-    let dir = out.join(name).join("cells");
-    if !dir.is_dir() {
-        return Ok(Vec::new());
-    }
-    let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .map_err(XtaskError::io(&dir))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.extension().is_some_and(|x| x == "json")
-                && p.file_name()
-                    .and_then(|n| n.to_str())
-                    .is_some_and(|n| !n.starts_with(stein_nn::atomic::TEMP_PREFIX))
-        })
-        .collect();
-    v.sort();
-    Ok(v)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1341,26 +1172,6 @@ mod tests {
         assert_eq!(a, b);
         assert_ne!(a, c);
         assert_ne!(a, d);
-    }
-
-    #[test]
-    fn mean_std_of_small_sets() {
-        assert_eq!(mean_std(&[2.0]), (2.0, 0.0));
-        let (m, s) = mean_std(&[1.0, 3.0]);
-        assert_eq!(m, 2.0);
-        assert!((s - 2f64.sqrt()).abs() < 1e-12);
-    }
-
-    #[test]
-    fn atomic_write_leaves_no_temp_file() {
-        let dir = std::env::temp_dir().join(format!("xtask-test-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let p = dir.join("a.json");
-        write_atomic(&p, b"{}").unwrap();
-        assert_eq!(std::fs::read(&p).unwrap(), b"{}");
-        let left: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
-        assert_eq!(left.len(), 1);
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -2,19 +2,17 @@
 //! (Wang & Liu 2016) on small targets (Liu & Wang 2016, arXiv 1608.04471; Liu,
 //! Lee & Jordan 2016, arXiv 1602.03253; Wang & Liu 2016, arXiv 1611.01722).
 
-use super::{Experiment, Metric, Outcome, Table};
-use crate::error::{Result, XtaskError};
-use crate::report::{histogram_panels, scatter, HistPanel};
-use crate::sweep::RunCtx;
+use crate::rng::{normal, randn};
+use crate::targets::{Gaussian, GaussianMixture};
+use crate::{ksd, AmortizedSvgd, Optimizer, Schedule, Score, Statistic, SvgdParams, SvgdSampler};
 use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::{Module, Optimizer as _};
 use rand::Rng;
 use stein_kernels::{Imq, Rbf};
-use stein_ops::rng::{normal, randn};
-use stein_ops::targets::{Gaussian, GaussianMixture};
-use stein_ops::{
-    ksd, AmortizedSvgd, Optimizer, Schedule, Score, Statistic, SvgdParams, SvgdSampler,
-};
+use stein_sweep::plot::{histogram_panels, scatter, HistPanel};
+use stein_sweep::RunCtx;
+use stein_sweep::{Experiment, Metric, Outcome, Table};
+use stein_sweep::{Result, SweepError};
 
 /// The experiments of this family.
 pub fn experiments() -> Vec<Experiment> {
@@ -56,7 +54,7 @@ fn finite(v: f64, what: &str) -> Result<f64> {
     if v.is_finite() {
         Ok(v)
     } else {
-        Err(XtaskError::NonFinite {
+        Err(SweepError::NonFinite {
             what: what.to_string(),
         })
     }

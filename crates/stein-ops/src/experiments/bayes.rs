@@ -4,15 +4,15 @@
 //! cannot be downloaded here; the wine data ships in the linfa-datasets crate).
 
 use super::svgd::authors_svgd;
-use super::{Experiment, Metric, Outcome, Table};
-use crate::error::Result;
-use crate::sweep::RunCtx;
+use crate::targets::{bnn_evaluate, BayesLogReg, Bnn, Dataset, Standardizer};
+use crate::{Ascent, Optimizer, Score};
 use candle_core::{DType, Device, Tensor};
 use rand::seq::index::sample;
 use rand::Rng;
 use rand_distr::{Distribution, Gamma, StandardNormal};
-use stein_ops::targets::{bnn_evaluate, BayesLogReg, Bnn, Dataset, Standardizer};
-use stein_ops::{Ascent, Optimizer, Score};
+use stein_sweep::RunCtx;
+use stein_sweep::{Experiment, Metric, Outcome, Table};
+use stein_sweep::{Result, SweepError};
 
 /// The experiments of this family.
 pub fn experiments() -> Vec<Experiment> {
@@ -59,8 +59,8 @@ fn bayeslr(ctx: &RunCtx) -> Result<Outcome> {
 
         // SVGD from the authors' initialisation: alpha ~ Gamma(1, scale 0.01),
         // w ~ N(0, 1/alpha), theta = [w, log alpha].
-        let prior = Gamma::new(1.0, 0.01)
-            .map_err(|e| crate::error::XtaskError::Library(format!("rand_distr: {e}")))?;
+        let prior =
+            Gamma::new(1.0, 0.01).map_err(|e| SweepError::Library(format!("rand_distr: {e}")))?;
         let mut init = Vec::with_capacity(particles * (d + 1));
         for _ in 0..particles {
             let alpha = Distribution::<f64>::sample(&prior, rng).max(1e-12);
@@ -97,7 +97,7 @@ fn bayeslr(ctx: &RunCtx) -> Result<Outcome> {
     }
     let accs: Vec<f64> = per_seed.iter().map(|r| r.0).collect();
     let maps: Vec<f64> = per_seed.iter().map(|r| r.1).collect();
-    let map_mean = crate::sweep::mean_std(&maps).0;
+    let map_mean = stein_sweep::mean_std(&maps).0;
     let mut out = Outcome {
         table,
         ..Default::default()

@@ -7,13 +7,13 @@
 //! for bit. After training each agent's final policy is tested on
 //! deterministic (mean-action) episodes seeded apart from training.
 
-use super::{Experiment, Metric, Outcome, Table};
-use crate::error::{Result, XtaskError};
-use crate::report::{curve_panels, Curve};
-use crate::sweep::{GridOptions, RunCtx, SameAs};
+use crate::presets::{AnyEstimator, Estimator, Preset, Recipe};
+use crate::{Method, SampleBudget, Svpg, ValidSvpgParams};
 use serde::{Deserialize, Serialize};
-use stein_svpg::presets::{AnyEstimator, Estimator, Preset, Recipe};
-use stein_svpg::{Method, SampleBudget, Svpg, ValidSvpgParams};
+use stein_sweep::plot::{curve_panels, Curve};
+use stein_sweep::{Experiment, Metric, Outcome, Table};
+use stein_sweep::{GridOptions, RunCtx, SameAs};
+use stein_sweep::{Result, SweepError};
 
 /// The experiments of this family.
 pub fn experiments() -> Vec<Experiment> {
@@ -45,8 +45,8 @@ pub fn experiments() -> Vec<Experiment> {
     ]
 }
 
-fn svpg_err(e: stein_svpg::SvpgError) -> XtaskError {
-    XtaskError::Library(format!("stein-svpg: {e}"))
+fn svpg_err(e: crate::SvpgError) -> SweepError {
+    SweepError::Library(format!("stein-svpg: {e}"))
 }
 
 /// A task: its key in metric names, the registered env, its horizon.
@@ -86,7 +86,7 @@ fn task_title(task: Task) -> &'static str {
 }
 
 /// The swing-up task of `profile`.
-fn swingup(profile: crate::sweep::Profile) -> Task {
+fn swingup(profile: stein_sweep::Profile) -> Task {
     profile.pick(SWINGUP, SWINGUP_BOX2D)
 }
 const DPEND: Task = Task {
@@ -144,13 +144,13 @@ impl Scale {
     /// agents, 10,000 samples per agent per iteration (20 episodes of 500
     /// steps), 1000 iterations.
     fn paper() -> Scale {
-        Scale::of(&stein_svpg::presets::stated(DPEND.env, Estimator::A2c))
+        Scale::of(&crate::presets::stated(DPEND.env, Estimator::A2c))
     }
 
     /// The released code's scale (`presets::released`): 16 agents x 5,000
     /// samples, Adam 5e-3, 1000 iterations.
     fn released() -> Scale {
-        Scale::of(&stein_svpg::presets::released(DPEND.env, Estimator::A2c))
+        Scale::of(&crate::presets::released(DPEND.env, Estimator::A2c))
     }
 }
 
@@ -414,7 +414,7 @@ fn run_grid(
         let i = configs
             .iter()
             .position(|c| c == config)
-            .ok_or_else(|| XtaskError::Sweep(format!("unknown config `{config}`")))?;
+            .ok_or_else(|| SweepError::Sweep(format!("unknown config `{config}`")))?;
         let cell = run_cell(ctx, config, seed, &setups[i])?;
         ctx.progress.inc(1);
         Ok(cell)
@@ -797,7 +797,7 @@ fn table1(ctx: &RunCtx) -> Result<Outcome> {
     // task its scale was chosen on: there the deterministic test of the final
     // policies is noise-dominated at 160 iterations, the curves are not
     // (docs/stein-svpg.md). The rest is reported.
-    let paper = ctx.profile == crate::sweep::Profile::Paper;
+    let paper = ctx.profile == stein_sweep::Profile::Paper;
     grid.push_ordering(&mut out, |task, stat| match stat {
         Statistic::BestTest => paper,
         Statistic::FinalReturn => !paper && task.key == SWINGUP_BOX2D.key,
@@ -1023,8 +1023,8 @@ fn easy(ctx: &RunCtx) -> Result<Outcome> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::SvpgParams;
     use stein_pg::{ReinforceParams, WeightInit};
-    use stein_svpg::SvpgParams;
 
     fn cell(best: &[f64]) -> Cell {
         Cell {
@@ -1098,7 +1098,7 @@ mod tests {
 
     #[test]
     fn a_cells_settings_change_with_anything_it_runs() {
-        use crate::sweep::Profile;
+        use stein_sweep::Profile;
         let setup = |task, est, method, alpha| {
             CellSetup::new(task, est, method, alpha, Scale::paper(), Recipe::Stated)
                 .unwrap()
@@ -1156,7 +1156,7 @@ mod tests {
         assert_eq!(p.num_envs, 20);
         assert_eq!(
             p.sampling,
-            stein_svpg::Sampling::WholePaths { min_samples: 5000 }
+            crate::Sampling::WholePaths { min_samples: 5000 }
         );
         assert_eq!(
             setup.budget.whole_path_samples,

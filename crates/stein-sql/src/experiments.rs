@@ -1,19 +1,19 @@
 //! Soft Q-learning family (stein-sql; Haarnoja et al. 2017, arXiv 1702.08165):
 //! the multigoal figure against DDPG, Pendulum-v1 and the rapier swimmer.
 
-use super::{Experiment, Metric, Outcome, Table};
-use crate::error::{Result, XtaskError};
-use crate::report::{draw_axes, png};
-use crate::sweep::{Profile, RunCtx};
+use crate::presets::{self, Size};
+use crate::{
+    evaluate, train, Ddpg, DdpgParams, EvalOptions, Learner, RunConfig, Sql, SqlParams, TrainReport,
+};
 use candle_core::Device;
 use plotters::prelude::*;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use stein_envs::tasks::multigoal::{goal_at, goal_cost, GOALS};
-use stein_sql::presets::{self, Size};
-use stein_sql::{
-    evaluate, train, Ddpg, DdpgParams, EvalOptions, Learner, RunConfig, Sql, SqlParams, TrainReport,
-};
+use stein_sweep::plot::{draw_axes, png};
+use stein_sweep::{Experiment, Metric, Outcome, Table};
+use stein_sweep::{Profile, RunCtx};
+use stein_sweep::{Result, SweepError};
 
 /// The experiments of this family.
 pub fn experiments() -> Vec<Experiment> {
@@ -39,8 +39,8 @@ pub fn experiments() -> Vec<Experiment> {
     ]
 }
 
-fn sql_err(e: stein_sql::SqlError) -> XtaskError {
-    XtaskError::Library(format!("stein-sql: {e}"))
+fn sql_err(e: crate::SqlError) -> SweepError {
+    SweepError::Library(format!("stein-sql: {e}"))
 }
 
 /// Builds the learner for `env` from the cell's RNG and trains it.
@@ -50,7 +50,7 @@ fn run_sql(
     rng: &mut ChaCha8Rng,
 ) -> Result<(Sql, TrainReport)> {
     let env = stein_envs::registry::make(&cfg.env).map_err(|e| sql_err(e.into()))?;
-    let (obs, act) = stein_sql::env_dims(env.as_ref()).map_err(sql_err)?;
+    let (obs, act) = crate::env_dims(env.as_ref()).map_err(sql_err)?;
     let valid = params.check().map_err(sql_err)?;
     let mut sql = Sql::new(obs, act, &valid, rng, &Device::Cpu).map_err(sql_err)?;
     let report = train(&mut sql, cfg, rng).map_err(sql_err)?;
@@ -99,7 +99,7 @@ fn goal_shares<L: Learner>(learner: &L, seed: u64, rng: &mut ChaCha8Rng) -> Resu
     opts.episodes = SHARE_ROLLOUTS;
     // Resets of their own: the final evaluation's seeds moved two evaluation
     // ranges up.
-    opts.seed = stein_envs::evaluation_seed(seed, stein_sql::EVAL_SEED_STRIDE)
+    opts.seed = stein_envs::evaluation_seed(seed, crate::EVAL_SEED_STRIDE)
         + 2 * stein_envs::EVALUATION_SEEDS;
     opts.record_paths = false;
     let episodes = evaluate(learner, "MultiGoal-v0", &opts, rng).map_err(sql_err)?;
@@ -111,7 +111,7 @@ fn goal_shares<L: Learner>(learner: &L, seed: u64, rng: &mut ChaCha8Rng) -> Resu
 }
 
 /// The goal an evaluation episode ended at (None: it timed out).
-fn episode_goal(e: &stein_sql::EvalEpisode) -> Option<usize> {
+fn episode_goal(e: &crate::EvalEpisode) -> Option<usize> {
     e.terminated
         .then(|| goal_at([e.final_state[0], e.final_state[1]]))
         .flatten()
@@ -129,7 +129,7 @@ fn expected_goals(shares: &[f64; 5], draws: usize) -> f64 {
 /// The cell of a trained learner: goals from the final evaluation, `Q` on the
 /// action grid at [`Q_STATES`], and `actions_at(state)` there.
 fn goal_cell(
-    critic: &stein_sql::Critic,
+    critic: &crate::Critic,
     report: &TrainReport,
     goal_shares: [f64; 5],
     mut actions_at: impl FnMut(&[f32]) -> Result<Vec<f32>>,
@@ -170,7 +170,7 @@ fn multigoal_config(steps: usize, seed: u64) -> RunConfig {
     let mut cfg = RunConfig::new("MultiGoal-v0", steps, seed);
     cfg.eval = EvalOptions {
         episodes: EVAL_ROLLOUTS,
-        seed: stein_envs::evaluation_seed(seed, stein_sql::EVAL_SEED_STRIDE),
+        seed: stein_envs::evaluation_seed(seed, crate::EVAL_SEED_STRIDE),
         // Rollouts from the origin as the env starts them, s0 ~ N(0, 0.1^2 I)
         // (as the authors' evaluation): a deterministic actor can still only
         // tell the ten starts apart by these small offsets.
@@ -510,10 +510,7 @@ struct CurveCell {
     updates: u64,
 }
 
-fn curve_cell(
-    report: &TrainReport,
-    progress: impl Fn(&stein_sql::EvalEpisode) -> f64,
-) -> CurveCell {
+fn curve_cell(report: &TrainReport, progress: impl Fn(&crate::EvalEpisode) -> f64) -> CurveCell {
     CurveCell {
         final_return: report.final_return(),
         final_episodes: report
@@ -691,8 +688,8 @@ fn updates_per_second(
 /// run.
 pub fn bench_sac() -> Result<()> {
     use rand::Rng;
-    let p = stein_sql::SacParams::paper();
-    let mut rng = crate::sweep::seeded_rng("bench-sac", 0);
+    let p = crate::SacParams::paper();
+    let mut rng = stein_sweep::seeded_rng("bench-sac", 0);
     let (obs_dim, act_dim) = (3, 1);
     let mut buffer =
         stein_nn::ReplayBuffer::new(obs_dim, act_dim, 5000).map_err(|e| sql_err(e.into()))?;
@@ -707,12 +704,12 @@ pub fn bench_sac() -> Result<()> {
     }
     let valid = p.check().map_err(sql_err)?;
     let mut sac =
-        stein_sql::Sac::new(obs_dim, act_dim, &valid, &mut rng, &Device::Cpu).map_err(sql_err)?;
+        crate::Sac::new(obs_dim, act_dim, &valid, &mut rng, &Device::Cpu).map_err(sql_err)?;
     let batches: Vec<stein_nn::ReplaySample> = (0..50)
         .map(|_| buffer.sample(p.q.batch_size, &mut rng))
         .collect::<std::result::Result<_, _>>()
         .map_err(|e| sql_err(e.into()))?;
-    let gemm = crate::bench::gemm_rate(512, 1);
+    let gemm = stein_sweep::bench::gemm_rate(512, 1);
     let (ups, n) = updates_per_second(&batches, &mut |b| {
         sac.update(b, &mut rng).map_err(sql_err)?;
         Ok(())
@@ -743,7 +740,7 @@ pub fn bench() -> Result<()> {
     p.q.batch_size = 128;
     p.kernel_particles = 32;
     p.value_particles = 16;
-    let mut rng = crate::sweep::seeded_rng("bench-sql", 0);
+    let mut rng = stein_sweep::seeded_rng("bench-sql", 0);
     let mut buffer = stein_nn::ReplayBuffer::new(2, 2, 5000).map_err(|e| sql_err(e.into()))?;
     for _ in 0..5000 {
         let s = [rng.random_range(-6.0..6.0), rng.random_range(-6.0..6.0)];
@@ -766,7 +763,7 @@ pub fn bench() -> Result<()> {
     let time =
         |f: &mut dyn FnMut(&stein_nn::ReplaySample) -> Result<()>| updates_per_second(&batches, f);
     let mut srng = rng.clone();
-    let gemm = crate::bench::gemm_rate(512, 1);
+    let gemm = stein_sweep::bench::gemm_rate(512, 1);
     let flop_before = stein_nn::gemm_flop_count();
     let (sql_ups, sql_n) = time(&mut |b| {
         sql.update(b, &mut srng).map_err(sql_err)?;
