@@ -3,21 +3,20 @@
 //! `list` and the default `reproduce` never show it.
 //!
 //! Each cell of its grid (configs `a` and `b` x seeds) runs a short AR(1) chain
-//! `x_{t+1} = rho x_t + e_t`, `e_t ~ N(0, 1)` from the cell's RNG, sleeping
+//! `x_{t+1} = rho x_t + e_t`, `e_t ~ N(0, 1)` from the chain's RNG, sleeping
 //! `STEINRL_SELFTEST_STEP_MS` milliseconds (default 20) per step so that a test
 //! can kill it part way, and saves a checkpoint (step, state, RNG position) into
 //! its `cell_dir` after every step. A rerun cell resumes from its checkpoint and
 //! says so on stderr; the chain it finishes is the one an uninterrupted cell draws.
 //! Config `b`'s `rho` (0.9) can be changed with `STEINRL_SELFTEST_RHO_B`; each
-//! config's `rho` is its cells' recorded settings, so that a test can change
-//! them and see the stale cells recomputed.
+//! config's `rho` is part of its cells' config, so that a test can change it
+//! and see other cells computed.
 
-use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 use stein_sweep::plot::scatter;
 use stein_sweep::store::write_atomic;
-use stein_sweep::{seeded_rng, GridOptions, RunCtx, SameAs};
+use stein_sweep::{seeded_rng, RunCtx};
 use stein_sweep::{Experiment, Metric, Outcome, Table};
 use stein_sweep::{Result, SweepError};
 
@@ -73,15 +72,23 @@ fn rho(config: &str) -> f64 {
     }
 }
 
-/// The recorded settings of each config's cells.
-fn settings(configs: &[String]) -> Vec<String> {
-    configs
+/// The configs of a grid: each chain's name and `rho`. The chain draws from
+/// its own RNG, keyed by its name, so that two experiments that ask for the
+/// same chain share its cells.
+fn grid(labels: &[&str]) -> Vec<(String, serde_json::Value)> {
+    labels
         .iter()
-        .map(|c| format!("rho = {}", rho(c)))
+        .map(|l| {
+            (
+                l.to_string(),
+                serde_json::json!({"chain": l, "rho": rho(l)}),
+            )
+        })
         .collect()
 }
 
-fn chain(ctx: &RunCtx, config: &str, seed: u64, rng: &mut ChaCha8Rng) -> Result<Chain> {
+fn chain(ctx: &RunCtx, config: &str, seed: u64) -> Result<Chain> {
+    let rng = &mut seeded_rng(&format!("selftest/{config}"), seed);
     let pause = std::env::var("STEINRL_SELFTEST_STEP_MS")
         .ok()
         .and_then(|v| v.parse::<u64>().ok())
@@ -119,23 +126,16 @@ fn chain(ctx: &RunCtx, config: &str, seed: u64, rng: &mut ChaCha8Rng) -> Result<
 }
 
 fn selftest(ctx: &RunCtx) -> Result<Outcome> {
-    let configs = vec!["a".to_string(), "b".to_string()];
+    let configs = grid(&["a", "b"]);
     ctx.progress
         .set_length((configs.len() * ctx.seeds.len() * STEPS) as u64);
-    let settings = settings(&configs);
-    let options = GridOptions {
-        settings: &settings,
-        ..GridOptions::default()
-    };
-    let grid = ctx.over_grid_with(&configs, options, |config, seed, rng| {
-        chain(ctx, config, seed, rng)
-    })?;
+    let grid = ctx.over_shared_grid(&configs, |config, seed| chain(ctx, config, seed))?;
     let mut out = Outcome {
         table: Table::new(&["config", "seed", "step", "x"]),
         ..Default::default()
     };
     let mut points = Vec::new();
-    for (k, (config, cells)) in configs.iter().zip(&grid).enumerate() {
+    for (k, ((config, _), cells)) in configs.iter().zip(&grid).enumerate() {
         for (seed, c) in ctx.seeds.iter().zip(cells) {
             for (t, &x) in c.path.iter().enumerate() {
                 out.table.push(vec![k as f64, seed as f64, t as f64, x]);
@@ -170,40 +170,18 @@ fn selftest(ctx: &RunCtx) -> Result<Outcome> {
     Ok(out)
 }
 
-/// `selftest-share`: config `a` is selftest-sweep's cell `a` (drawn from that
-/// experiment's RNG, so it is the same chain), config `c` its own.
+/// `selftest-share`: config `a` is selftest-sweep's chain `a` (the same
+/// config, hence the same cells), config `c` its own.
 fn share(ctx: &RunCtx) -> Result<Outcome> {
-    let configs = vec!["a".to_string(), "c".to_string()];
+    let configs = grid(&["a", "c"]);
     ctx.progress
         .set_length((configs.len() * ctx.seeds.len() * STEPS) as u64);
-    let same = [(
-        "a",
-        SameAs {
-            experiment: "selftest-sweep",
-            call: 0,
-            config: "a",
-        },
-    )];
-    let settings = settings(&configs);
-    let grid = ctx.over_grid_with(
-        &configs,
-        GridOptions {
-            same: &same,
-            settings: &settings,
-        },
-        |config, seed, rng| {
-            if config == "a" {
-                chain(ctx, config, seed, &mut seeded_rng("selftest-sweep/a", seed))
-            } else {
-                chain(ctx, config, seed, rng)
-            }
-        },
-    )?;
+    let grid = ctx.over_shared_grid(&configs, |config, seed| chain(ctx, config, seed))?;
     let mut out = Outcome {
         table: Table::new(&["config", "seed", "x_final"]),
         ..Default::default()
     };
-    for (k, (config, cells)) in configs.iter().zip(&grid).enumerate() {
+    for (k, ((config, _), cells)) in configs.iter().zip(&grid).enumerate() {
         for (seed, c) in ctx.seeds.iter().zip(cells) {
             out.table.push(vec![k as f64, seed as f64, c.path[STEPS]]);
         }

@@ -106,8 +106,9 @@ fn assert_same_tree_but(a: &Path, b: &Path, aside: &str) {
     }
 }
 
+/// The stored cells under `out` (every experiment's: the store is shared).
 fn cells(out: &Path) -> usize {
-    std::fs::read_dir(out.join(NAME).join("cells"))
+    std::fs::read_dir(out.join("cells"))
         .map(|d| {
             d.filter(|e| {
                 e.as_ref()
@@ -120,7 +121,7 @@ fn cells(out: &Path) -> usize {
 
 /// The highest checkpointed step of a cell still in progress, if any.
 fn checkpoint_step(out: &Path) -> Option<usize> {
-    let work = std::fs::read_dir(out.join(NAME).join("work")).ok()?;
+    let work = std::fs::read_dir(out.join("work")).ok()?;
     work.filter_map(|e| {
         let text = std::fs::read_to_string(e.ok()?.path().join("checkpoint.json")).ok()?;
         let v: serde_json::Value = serde_json::from_str(&text).ok()?;
@@ -129,13 +130,52 @@ fn checkpoint_step(out: &Path) -> Option<usize> {
     .min()
 }
 
+/// Experiment `name`'s index in `out`: `(label, seed, key)` in the order asked.
+fn index(out: &Path, name: &str) -> Vec<(String, u64, String)> {
+    let v = json(&out.join(name).join("cells.json"));
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|e| {
+            let label = e["label"].as_str().unwrap().to_string();
+            (
+                label,
+                e["seed"].as_u64().unwrap(),
+                e["key"].as_str().unwrap().to_string(),
+            )
+        })
+        .collect()
+}
+
+/// The key of cell (`label`, `seed`) of experiment `name` in `out`.
+fn key_of(out: &Path, name: &str, label: &str, seed: u64) -> String {
+    index(out, name)
+        .into_iter()
+        .find(|(l, s, _)| l == label && *s == seed)
+        .map(|(_, _, k)| k)
+        .unwrap_or_else(|| panic!("{name} has no cell {label}/{seed}"))
+}
+
+/// The stored file of cell (`label`, `seed`) of experiment `name` in `out`.
+fn cell_file(out: &Path, name: &str, label: &str, seed: u64) -> PathBuf {
+    let key = key_of(out, name, label, seed);
+    std::fs::read_dir(out.join("cells"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| {
+            let n = p.file_name().unwrap().to_string_lossy().to_string();
+            n.starts_with(&format!("{key}-")) && n.ends_with(".json")
+        })
+        .unwrap_or_else(|| panic!("no file of cell {key}"))
+}
+
 #[test]
 fn killed_and_resumed_sweep_writes_the_uninterrupted_report() {
     let root = scratch("resume");
     let (whole, killed) = (root.join("whole"), root.join("killed"));
     ok(&reproduce(20, &whole, &[]));
     assert_eq!(cells(&whole), 6);
-    assert!(!whole.join(NAME).join("work").exists());
+    assert!(!whole.join("work").exists());
     let html = std::fs::read_to_string(whole.join("report.html")).unwrap();
     assert!(html.contains("data:image/png;base64,"));
     let md = std::fs::read_to_string(whole.join("report.md")).unwrap();
@@ -221,10 +261,8 @@ fn two_shards_merged_write_the_unsharded_report() {
     ok(&run(c));
     assert_same_tree(&whole, &merged);
     // The shards' cell times come along: one entry per cell.
-    let seconds: std::collections::BTreeMap<String, f64> = serde_json::from_slice(
-        &std::fs::read(merged.join(NAME).join("cell_seconds.json")).unwrap(),
-    )
-    .unwrap();
+    let seconds: std::collections::BTreeMap<String, f64> =
+        serde_json::from_slice(&std::fs::read(merged.join("cell_seconds.json")).unwrap()).unwrap();
     assert_eq!(seconds.len(), 6, "{seconds:?}");
     let _ = std::fs::remove_dir_all(&root);
 }
@@ -355,11 +393,11 @@ fn reproduce_seeds(names: &[&str], seeds: &str, out: &Path, extra: &[&str]) -> O
     run(c)
 }
 
-/// The stored cells' file names of `name`, sorted.
+/// The cells experiment `name` asked for, as `label-seed`, sorted.
 fn cell_names(out: &Path, name: &str) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(out.join(name).join("cells"))
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+    let mut v: Vec<String> = index(out, name)
+        .into_iter()
+        .map(|(l, s, _)| format!("{l}-{s}"))
         .collect();
     v.sort();
     v
@@ -377,14 +415,7 @@ fn seed_ranges_and_lists_run_those_seeds_and_are_recorded() {
     assert!(err.contains("3 seeds (3, 7, 11)"), "{err}");
     assert_eq!(
         cell_names(&list, NAME),
-        [
-            "c0-a-s11.json",
-            "c0-a-s3.json",
-            "c0-a-s7.json",
-            "c0-b-s11.json",
-            "c0-b-s3.json",
-            "c0-b-s7.json"
-        ]
+        ["a-11", "a-3", "a-7", "b-11", "b-3", "b-7"]
     );
     assert_eq!(
         json(&list.join("sweep.json"))["seeds"],
@@ -405,26 +436,19 @@ fn seed_ranges_and_lists_run_those_seeds_and_are_recorded() {
 
     let range = root.join("range");
     ok(&reproduce_seeds(&[NAME], "10..12", &range, &[]));
-    assert_eq!(
-        cell_names(&range, NAME),
-        [
-            "c0-a-s10.json",
-            "c0-a-s11.json",
-            "c0-b-s10.json",
-            "c0-b-s11.json"
-        ]
-    );
+    assert_eq!(cell_names(&range, NAME), ["a-10", "a-11", "b-10", "b-11"]);
     let md = std::fs::read_to_string(range.join("report.md")).unwrap();
     assert!(md.contains("--seeds 10..12`"), "{md}");
     assert!(md.contains("2 seeds (10, 11)"), "{md}");
 
     // A cell depends on its seed only: seed 11 of the list is seed 11 of the range.
-    for c in ["c0-a-s11.json", "c0-b-s11.json"] {
+    for c in ["a", "b"] {
         assert_eq!(
-            std::fs::read(list.join(NAME).join("cells").join(c)).unwrap(),
-            std::fs::read(range.join(NAME).join("cells").join(c)).unwrap()
+            std::fs::read(cell_file(&list, NAME, c, 11)).unwrap(),
+            std::fs::read(cell_file(&range, NAME, c, 11)).unwrap()
         );
     }
+    assert_eq!(cells(&list), 6);
     // A config file takes the same forms.
     let cfg = root.join("config.json");
     std::fs::write(&cfg, "{\"seeds\": \"10..12\"}").unwrap();
@@ -445,8 +469,8 @@ fn resume_with_more_seeds_runs_only_the_new_ones() {
     let (grown, whole) = (root.join("grown"), root.join("whole"));
     let err = ok(&reproduce_seeds(&[NAME], "2", &grown, &[]));
     assert!(err.contains("cells: 4 run, 0 reused"), "{err}");
-    let first: BTreeMap<String, Vec<u8>> = tree(&grown.join(NAME).join("cells"));
-    let seconds_file = grown.join(NAME).join("cell_seconds.json");
+    let first: BTreeMap<String, Vec<u8>> = tree(&grown.join("cells"));
+    let seconds_file = grown.join("cell_seconds.json");
     let first_seconds = json(&seconds_file);
     let err = ok(&reproduce_seeds(&[NAME], "0..4", &grown, &["--resume"]));
     assert!(err.contains("cells: 4 run, 4 reused"), "{err}");
@@ -455,14 +479,15 @@ fn resume_with_more_seeds_runs_only_the_new_ones() {
     let seconds = json(&seconds_file);
     let seconds = seconds.as_object().unwrap();
     assert_eq!(seconds.len(), 8, "{seconds:?}");
-    for (stem, s) in first_seconds.as_object().unwrap() {
-        assert_eq!(&seconds[stem], s, "{stem}");
+    for (key, s) in first_seconds.as_object().unwrap() {
+        assert_eq!(&seconds[key], s, "{key}");
     }
-    for stem in ["c0-a-s3", "c0-b-s3"] {
-        assert!(seconds[stem].as_f64().is_some_and(|s| s > 0.0), "{stem}");
+    for c in ["a", "b"] {
+        let key = key_of(&grown, NAME, c, 3);
+        assert!(seconds[&key].as_f64().is_some_and(|s| s > 0.0), "{c}");
     }
     // The first run's cells are untouched.
-    let after = tree(&grown.join(NAME).join("cells"));
+    let after = tree(&grown.join("cells"));
     for (k, v) in &first {
         assert!(after[k] == *v, "{k} changed");
     }
@@ -480,21 +505,19 @@ fn unreadable_cells_are_moved_aside_and_recomputed() {
     let (whole, damaged) = (root.join("whole"), root.join("damaged"));
     ok(&reproduce(1, &whole, &[]));
     ok(&reproduce(1, &damaged, &[]));
-    let cells = damaged.join(NAME).join("cells");
     // Truncated (a disk-full write), garbled (a hand edit), and well-formed JSON
     // whose value is not what the experiment stores.
-    let truncated = cells.join("c0-a-s0.json");
+    let truncated = cell_file(&damaged, NAME, "a", 0);
     let bytes = std::fs::read(&truncated).unwrap();
     std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
-    let garbled = cells.join("c0-b-s1.json");
+    let garbled = cell_file(&damaged, NAME, "b", 1);
     std::fs::write(&garbled, "not a cell\n").unwrap();
-    let wrong = cells.join("c0-b-s2.json");
-    std::fs::write(
-        &wrong,
-        "{\"experiment\": \"selftest-sweep\", \"profile\": \"quick\", \"call\": 0, \
-         \"config\": \"b\", \"seed\": 2, \"value\": {\"oops\": 1}}",
-    )
-    .unwrap();
+    let wrong = cell_file(&damaged, NAME, "b", 2);
+    let key = key_of(&damaged, NAME, "b", 2);
+    let wrong_cell = format!(
+        "{{\"key\": \"{key}\", \"config\": {{}}, \"seed\": 2, \"value\": {{\"oops\": 1}}}}"
+    );
+    std::fs::write(&wrong, wrong_cell).unwrap();
     let originals: Vec<(PathBuf, Vec<u8>)> = [&truncated, &garbled, &wrong]
         .iter()
         .map(|p| (p.to_path_buf(), std::fs::read(p).unwrap()))
@@ -525,22 +548,20 @@ fn unreadable_cells_are_moved_aside_and_recomputed() {
     // A second damage of the same cell keeps the first file aside too.
     std::fs::write(&garbled, "again\n").unwrap();
     let err = ok(&reproduce(1, &damaged, &["--resume"]));
-    assert!(err.contains("c0-b-s1.json.corrupt-2"), "{err}");
-    assert_eq!(
-        std::fs::read(cells.join("c0-b-s1.json.corrupt-2")).unwrap(),
-        b"again\n"
-    );
+    let second = format!("{}.corrupt-2", garbled.display());
+    assert!(err.contains(&second), "{err}");
+    assert_eq!(std::fs::read(&second).unwrap(), b"again\n");
 
     // merge leaves an unreadable shard cell out, says so, and reports it missing.
     let (s1, s2, merged) = (root.join("s1"), root.join("s2"), root.join("merged"));
     ok(&reproduce_on(1, 1, &s1, &["--shard", "1/2"]));
     ok(&reproduce_on(1, 1, &s2, &["--shard", "2/2"]));
-    let bad = std::fs::read_dir(s2.join(NAME).join("cells"))
+    let bad = std::fs::read_dir(s2.join("cells"))
         .unwrap()
         .map(|e| e.unwrap().path())
         .find(|p| p.extension().is_some_and(|x| x == "json"))
         .unwrap();
-    std::fs::write(&bad, "{\"experiment\": ").unwrap();
+    std::fs::write(&bad, "{\"key\": ").unwrap();
     let mut c = xtask(1);
     c.args(["merge"])
         .arg(&s1)
@@ -566,7 +587,8 @@ fn shared_cells_are_computed_once_and_the_report_is_the_same() {
     let err = ok(&reproduce_seeds(&[SHARE], "3", &alone, &[]));
     assert!(err.contains("cells: 6 run, 0 reused"), "{err}");
     let err = ok(&reproduce_seeds(&[NAME, SHARE], "3", &both, &[]));
-    // selftest-share computes only its own config c; a comes from selftest-sweep.
+    // Config a is computed once: by whichever experiment asks first, while the
+    // other waits for it.
     assert!(err.contains("cells: 3 run, 0 reused, 3 shared"), "{err}");
     assert!(err.contains("cells: 6 run, 0 reused"), "{err}");
     let (a, b) = (tree(&alone.join(SHARE)), tree(&both.join(SHARE)));
@@ -577,11 +599,9 @@ fn shared_cells_are_computed_once_and_the_report_is_the_same() {
             "{SHARE}/{k} differs between a run alone and a shared one"
         );
     }
-    // The shared cell's chain is selftest-sweep's own.
-    let chain = |dir: &Path, name: &str| {
-        json(&dir.join(name).join("cells").join("c0-a-s1.json"))["value"].clone()
-    };
-    assert_eq!(chain(&both, SHARE), chain(&both, NAME));
+    // The shared cell is one cell: the same key in both, one file.
+    assert_eq!(key_of(&both, SHARE, "a", 1), key_of(&both, NAME, "a", 1));
+    assert_eq!(cells(&both), 9);
     // A shard computes its share: the shared cells it owns are taken when
     // selftest-sweep's shard holds them, else computed.
     let (s1, s2, merged) = (root.join("s1"), root.join("s2"), root.join("merged"));
@@ -600,61 +620,40 @@ fn shared_cells_are_computed_once_and_the_report_is_the_same() {
 }
 
 #[test]
-fn cells_of_changed_settings_are_stale_and_recomputed() {
+fn changed_settings_are_other_cells() {
     let root = scratch("stale");
     let (whole, changed) = (root.join("whole"), root.join("changed"));
     ok(&reproduce(1, &whole, &[]));
     ok(&reproduce(1, &changed, &[]));
-    let cells = changed.join(NAME).join("cells");
-    let b0 = cells.join("c0-b-s0.json");
-    assert_eq!(json(&b0)["settings"], "rho = 0.9");
+    let b0 = cell_file(&changed, NAME, "b", 0);
+    assert_eq!(json(&b0)["config"]["rho"], 0.9);
 
-    // Config b's rho changes: its three cells are moved aside and recomputed,
-    // a's are reused, and b's chains are not the old ones.
+    // Config b's rho changes: it is another config, hence three other cells,
+    // computed; a's are reused, the old b cells are kept and said to be
+    // asked for by no experiment now.
     let mut c = xtask(1);
     c.env("STEINRL_SELFTEST_RHO_B", "0.7")
         .args(["reproduce", NAME, "--seeds", "3", "--resume", "--out"])
         .arg(&changed);
     let err = ok(&run(c));
     assert!(err.contains("cells: 3 run, 3 reused"), "{err}");
-    let aside = cells.join("c0-b-s0.json.stale");
-    assert!(err.contains(&format!("warning: {}", b0.display())), "{err}");
-    assert!(err.contains(&aside.display().to_string()), "{err}");
-    assert_eq!(
-        json(&aside),
-        json(&whole.join(NAME).join("cells").join("c0-b-s0.json"))
-    );
-    assert_eq!(json(&b0)["settings"], "rho = 0.7");
-    assert_ne!(json(&b0)["value"], json(&aside)["value"]);
-
-    // Back to the old rho: b is recomputed again (the first stale copies kept)
-    // and the report is the uninterrupted one's.
-    let err = ok(&reproduce(1, &changed, &["--resume"]));
-    assert!(err.contains("cells: 3 run, 3 reused"), "{err}");
-    assert!(cells.join("c0-b-s0.json.stale-2").exists());
-    assert_same_tree_but(&whole, &changed, ".stale");
-
-    // A cell stored before cells kept their settings is reused, with a warning.
-    let a1 = cells.join("c0-a-s1.json");
-    let mut old = json(&a1);
-    old.as_object_mut().unwrap().remove("settings");
-    std::fs::write(&a1, serde_json::to_vec_pretty(&old).unwrap()).unwrap();
-    let err = ok(&reproduce(1, &changed, &["--resume"]));
-    assert!(err.contains("cells: 0 run, 6 reused"), "{err}");
     assert!(
-        err.contains("1 stored cells of call 0 were written before cells kept their settings"),
+        err.contains("3 stored cells are asked for by no experiment"),
         "{err}"
     );
-    assert!(json(&a1).get("settings").is_none());
-    // --record-settings writes today's settings into it and keeps its value.
-    let err = ok(&reproduce(1, &changed, &["--resume", "--record-settings"]));
+    let new_b0 = cell_file(&changed, NAME, "b", 0);
+    assert_ne!(new_b0, b0);
+    assert_eq!(json(&new_b0)["config"]["rho"], 0.7);
+    assert_ne!(json(&new_b0)["value"], json(&b0)["value"]);
+    assert_eq!(cells(&changed), 9);
+
+    // Back to the old rho: the old cells are found again, nothing is
+    // computed, and the output is the uninterrupted run's plus the three
+    // cells of rho 0.7.
+    let err = ok(&reproduce(1, &changed, &["--resume"]));
     assert!(err.contains("cells: 0 run, 6 reused"), "{err}");
-    assert!(
-        err.contains("settings written into 1 stored cells"),
-        "{err}"
-    );
-    assert_eq!(json(&a1)["settings"], "rho = 0.5");
-    assert_eq!(json(&a1)["value"], old["value"]);
-    assert_same_tree_but(&whole, &changed, ".stale");
+    let (tw, mut tc) = (tree(&whole), tree(&changed));
+    tc.retain(|k, _| tw.contains_key(k));
+    assert_eq!(tw, tc);
     let _ = std::fs::remove_dir_all(&root);
 }

@@ -1,15 +1,8 @@
-//! A user's own estimator, reproduced beside A2C through the sweep engine.
-//!
+//! A user's own estimator beside A2C, through the sweep engine and its command
+//! line (`reproduce`, `--resume`, shards, `merge`, the report):
+//! `cargo run --release -p stein-pg --features experiments --example own_estimator -- reproduce`.
 //! `RankA2c` is A2C with its advantages replaced by their centred ranks in
-//! [-1, 1] (a rank transform, as evolution strategies use on returns): the
-//! same critic and loss, advantages whose scale no outlier sets. The
-//! `rank-a2c` experiment trains both on CartPole-v1 over the sweep's seeds.
-//! The program is the same command line as `cargo xtask`:
-//!
-//! ```text
-//! cargo run --release -p stein-pg --features experiments --example own_estimator -- \
-//!     reproduce --out results/own        # then --resume, --shard 1/2, merge ...
-//! ```
+//! [-1, 1] (as evolution strategies rank returns): no outlier sets their scale.
 use stein_pg::{evaluate, train, A2cParams, Batch, PolicyGradient, PolicyOutputs};
 use stein_pg::{Losses, Result as PgResult, Rollout, Targets, ValidA2cParams};
 use stein_sweep::{Experiment, Metric, Outcome, Registry, Result, RunCtx, SweepError, Table};
@@ -39,8 +32,7 @@ impl PolicyGradient for RankA2c {
     }
 }
 
-/// Env steps per run: the quick profile is a smoke test, the paper one A2C's
-/// 200k-step CartPole budget (stein-pg's pg-sanity).
+/// Env steps per run: a smoke test, or pg-sanity's 200k-step A2C budget.
 fn steps(ctx: &RunCtx) -> usize {
     ctx.profile.pick(20_000, 200_000)
 }
@@ -48,27 +40,25 @@ fn steps(ctx: &RunCtx) -> usize {
 fn rank_a2c(ctx: &RunCtx) -> Result<Outcome> {
     let lib = |e: stein_pg::PgError| SweepError::Library(format!("stein-pg: {e}"));
     let a2c = A2cParams::default().check().map_err(lib)?;
-    let methods = ["a2c".to_string(), "rank-a2c".to_string()];
-    ctx.progress
-        .set_length((methods.len() * ctx.seeds.len()) as u64);
+    // Each cell's config: what it depends on besides its label and seed.
+    let methods = ["a2c", "rank-a2c"].map(|m| (m.to_string(), steps(ctx)));
+    ctx.progress.set_length(2 * ctx.seeds.len() as u64);
     let returns = ctx.over_grid(&methods, |method, seed, _rng| {
-        let run = &a2c.get().run;
+        let (run, steps) = (&a2c.get().run, steps(ctx));
         let report = match method {
-            "a2c" => train("CartPole-v1", &a2c, run, seed, steps(ctx), None),
-            _ => train(
-                "CartPole-v1",
-                &RankA2c(a2c.clone()),
-                run,
-                seed,
-                steps(ctx),
-                None,
-            ),
-        }
-        .map_err(lib)?;
+            "a2c" => train("CartPole-v1", &a2c, run, seed, steps, None),
+            _ => train("CartPole-v1", &RankA2c(a2c.clone()), run, seed, steps, None),
+        };
         let eval_seed = stein_envs::evaluation_seed(seed, stein_envs::OWN_STARTS_STRIDE);
-        let v = evaluate(&report.agent, "CartPole-v1", 20, eval_seed, true).map_err(lib)?;
+        let v = evaluate(
+            &report.map_err(lib)?.agent,
+            "CartPole-v1",
+            20,
+            eval_seed,
+            true,
+        );
         ctx.progress.inc(1);
-        Ok(v.iter().sum::<f64>() / v.len() as f64)
+        Ok(v.map_err(lib)?.iter().sum::<f64>() / 20.0)
     })?;
     let mut out = Outcome {
         table: Table::new(&["seed", "a2c", "rank_a2c"]),
@@ -79,7 +69,7 @@ fn rank_a2c(ctx: &RunCtx) -> Result<Outcome> {
             .push(vec![seed as f64, returns[0][k], returns[1][k]]);
     }
     let about = "CartPole-v1: mean deterministic test return (20 episodes), mean over seeds";
-    for (method, r) in methods.iter().zip(&returns) {
+    for ((method, _), r) in methods.iter().zip(&returns) {
         let key = format!("{}_cartpole", method.replace('-', "_"));
         out.metrics.push(Metric::over_seeds(&key, r, about));
     }
@@ -87,17 +77,20 @@ fn rank_a2c(ctx: &RunCtx) -> Result<Outcome> {
     Ok(out)
 }
 
-/// The program's experiments: its own only (the library's can be added beside it).
+/// The program's experiments: its own (the library's could stand beside it).
 pub fn registry() -> Registry {
-    let experiment = Experiment {
-        name: "rank-a2c",
-        description: "A2C and A2C on rank-transformed advantages on CartPole-v1",
-        paper: "none: a user's own estimator beside A2C",
-        run: rank_a2c,
-    };
+    let description = "A2C and A2C on rank-transformed advantages on CartPole-v1";
+    let paper = "none: a user's own estimator beside A2C";
+    let run = rank_a2c;
+    let program = "cargo run -p stein-pg --features experiments --example own_estimator --";
     Registry::new(
-        "cargo run -p stein-pg --features experiments --example own_estimator --",
-        vec![experiment],
+        program,
+        vec![Experiment {
+            name: "rank-a2c",
+            description,
+            paper,
+            run,
+        }],
     )
 }
 

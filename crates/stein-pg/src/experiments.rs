@@ -184,22 +184,15 @@ fn pg_sanity(ctx: &RunCtx) -> Result<Outcome> {
     ctx.progress.set_length((seeds.len() * 3) as u64);
     // Steps per second depend on the machine, so they stay out of the cells and
     // the report (timing.json has each cell's seconds).
-    // Everything a cell depends on, so that a cell stored under other settings
-    // or another evaluation is computed again.
-    let settings = format!(
-        "{:?}",
-        (
-            &a2c,
-            A2C_STEPS,
-            &reinforce,
-            REINFORCE_STEPS,
-            &ppo,
-            ppo_steps,
-            EVAL_EPISODES,
-            OWN_STARTS_STRIDE
-        )
-    );
-    let cells = ctx.over_seeds_with(&seeds, &settings, |seed, _rng| {
+    // Everything a cell depends on besides its seed. The estimators' params
+    // have no serde form, so they enter as their `Debug` text.
+    let config = serde_json::json!({
+        "a2c": format!("{a2c:?}"), "a2c_steps": A2C_STEPS,
+        "reinforce": format!("{reinforce:?}"), "reinforce_steps": REINFORCE_STEPS,
+        "ppo": format!("{ppo:?}"), "ppo_steps": ppo_steps,
+        "eval_episodes": EVAL_EPISODES, "eval_starts_stride": OWN_STARTS_STRIDE,
+    });
+    let cells = ctx.over_seeds_in(&seeds, &config, |seed, _rng| {
         let r = train_a2c("CartPole-v1", &a2c, seed, A2C_STEPS, None).map_err(pg_err)?;
         let (a2c, a2c_curve) = (final_eval(&r, "CartPole-v1")?, curve_of(&r, A2C_STEPS));
         ctx.progress.inc(1);

@@ -19,7 +19,6 @@ fn reproduce(out: &std::path::Path, resume: bool) -> stein_sweep::Result<()> {
         config: None,
         resume,
         fresh: false,
-        record_settings: false,
         shard: None,
         strict: false,
     };
@@ -42,9 +41,7 @@ fn the_example_runs_and_resumes_through_the_engine() {
     }
     // A second run without --resume refuses to touch the stored cells.
     assert!(reproduce(&out, false).is_err());
-    let cells = std::fs::read_dir(out.join("rank-a2c/cells"))
-        .unwrap()
-        .count();
+    let cells = std::fs::read_dir(out.join("cells")).unwrap().count();
     assert_eq!(cells, 2);
     reproduce(&out, true).unwrap();
     assert_eq!(

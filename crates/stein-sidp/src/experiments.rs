@@ -200,6 +200,15 @@ fn episodic(ctx: &RunCtx) -> Result<Outcome> {
         .collect();
     ctx.progress
         .set_length((configs.len() * ctx.seeds.len()) as u64);
+    // A cell is its task and method (its label) at the profile's scale.
+    let size = format!("{:?}", scale.size);
+    let configs: Vec<(String, serde_json::Value)> = configs
+        .into_iter()
+        .map(|label| {
+            let config = serde_json::json!({"steps": scale.steps, "size": size});
+            (label, config)
+        })
+        .collect();
     let cells = ctx.over_grid(&configs, |config, seed, _rng| {
         let (task, method) = TASKS
             .iter()
@@ -216,7 +225,7 @@ fn episodic(ctx: &RunCtx) -> Result<Outcome> {
     })?;
     let mut out = Outcome::default();
     let mut header = vec!["seed".to_string()];
-    header.extend(configs.iter().map(|c| format!("{c}_return")));
+    header.extend(configs.iter().map(|(c, _)| format!("{c}_return")));
     out.table = Table {
         header,
         rows: Vec::new(),
@@ -226,7 +235,7 @@ fn episodic(ctx: &RunCtx) -> Result<Outcome> {
         row.extend(cells.iter().map(|c| c[i].final_return));
         out.table.push(row);
     }
-    for (config, c) in configs.iter().zip(&cells) {
+    for ((config, _), c) in configs.iter().zip(&cells) {
         let vals: Vec<f64> = c.iter().map(|x| x.final_return).collect();
         let about = format!(
             "{config}: deterministic final policy on the dense env (5 episodes), mean over {} seeds",
@@ -238,7 +247,8 @@ fn episodic(ctx: &RunCtx) -> Result<Outcome> {
             &about,
         ));
     }
-    // The threshold: PPO + SI beats PPO on every task (mean over seeds).
+    // The threshold: PPO + SI beats PPO on every task (mean over seeds), the
+    // SIDP paper's claim.
     for t in &TASKS {
         let m = |method: &str| {
             out.metrics
@@ -345,6 +355,7 @@ struct MazeCell {
 /// Iterations between two points of a cell's route trace.
 const TRACE_EVERY: usize = 5;
 
+#[derive(Serialize)]
 struct MazeScale {
     particles: usize,
     envs: usize,
@@ -632,7 +643,7 @@ fn maze(ctx: &RunCtx) -> Result<Outcome> {
     let seed_set = ctx.seeds.at_least(ctx.profile.pick(20, 5));
     let seeds = seed_set.len();
     ctx.progress.set_length(seeds as u64);
-    let cells = ctx.over_seeds_in(&seed_set, |seed, rng| {
+    let cells = ctx.over_seeds_in(&seed_set, &scale, |seed, rng| {
         let c = maze_cell(seed, rng, &scale)?;
         ctx.progress.inc(1);
         Ok(c)

@@ -181,7 +181,8 @@ fn multigoal_config(steps: usize, seed: u64) -> RunConfig {
 }
 
 fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
-    // The threshold is a mean over 5 seeds: the quick profile runs 5
+    // The thresholds are means over 5 seeds (ours: fewer make the goal counts
+    // noise-dominated), so the quick profile runs 5
     // (0..5) unless --seeds asked for other seeds (0..3 is taken as the default).
     let seeds = match ctx.profile {
         Profile::Quick if ctx.seeds == Profile::Quick.default_seeds() => ctx.seeds.at_least(5),
@@ -196,7 +197,10 @@ fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
     let ddpg = presets::multigoal_ddpg(&sql);
     ctx.progress.set_length(2 * seeds.len() as u64);
 
-    let sql_cells = ctx.over_seeds_in(&seeds, |seed, rng| {
+    // The learners' params have no serde form: they enter as their Debug text.
+    let sql_config =
+        serde_json::json!({"learner": "sql", "params": format!("{sql:?}"), "steps": steps});
+    let sql_cells = ctx.over_seeds_in(&seeds, &sql_config, |seed, rng| {
         let cfg = multigoal_config(steps, seed);
         let (learner, report) = run_sql(&sql, &cfg, rng)?;
         let shares = goal_shares(&learner, seed, rng)?;
@@ -206,7 +210,9 @@ fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
         ctx.progress.inc(1);
         Ok(cell)
     })?;
-    let ddpg_cells = ctx.over_seeds_in(&seeds, |seed, rng| {
+    let ddpg_config =
+        serde_json::json!({"learner": "ddpg", "params": format!("{ddpg:?}"), "steps": steps});
+    let ddpg_cells = ctx.over_seeds_in(&seeds, &ddpg_config, |seed, rng| {
         let cfg = multigoal_config(steps, seed);
         let valid = ddpg.check().map_err(sql_err)?;
         let mut learner = Ddpg::new(2, 2, &valid, rng, &Device::Cpu).map_err(sql_err)?;
@@ -329,7 +335,7 @@ fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
     ));
     out.config("seeds", seeds.len());
     out.notes.push(format!(
-        "{} seeds: the issue's thresholds are means over 5, so the quick profile runs 5 (0 to 4) unless --seeds asks for seeds other than the default 0 to 2.",
+        "{} seeds: the thresholds are means over 5, so the quick profile runs 5 (0 to 4) unless --seeds asks for seeds other than the default 0 to 2.",
         seeds.len()
     ));
     out.config("env_steps", steps);
@@ -532,7 +538,11 @@ fn pendulum(ctx: &RunCtx) -> Result<Outcome> {
     let params = presets::pendulum(ctx.profile.pick(Size::Small, Size::Paper), steps);
     let eval_every = 5000;
     ctx.progress.set_length(ctx.seeds.len() as u64);
-    let cells = ctx.over_seeds(|seed, rng| {
+    let config = serde_json::json!({
+        "params": format!("{params:?}"), "steps": steps, "eval_every": eval_every,
+        "eval_episodes": 10,
+    });
+    let cells = ctx.over_seeds(&config, |seed, rng| {
         let mut cfg = RunConfig::new("Pendulum-v1", steps, seed);
         cfg.eval_every = eval_every;
         cfg.eval.episodes = 10;
@@ -599,7 +609,10 @@ fn swimmer(ctx: &RunCtx) -> Result<Outcome> {
     let params = presets::swimmer(ctx.profile.pick(Size::Small, Size::Paper), steps);
     let episodes = ctx.profile.pick(2usize, 10);
     ctx.progress.set_length(ctx.seeds.len() as u64);
-    let cells = ctx.over_seeds(|seed, rng| {
+    let config = serde_json::json!({
+        "params": format!("{params:?}"), "steps": steps, "eval_episodes": episodes,
+    });
+    let cells = ctx.over_seeds(&config, |seed, rng| {
         let mut cfg = RunConfig::new("Swimmer2d-v0", steps, seed);
         cfg.eval.episodes = episodes;
         cfg.dir = Some(ctx.cell_dir("", seed)?);

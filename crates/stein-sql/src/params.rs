@@ -270,8 +270,8 @@ pub struct DdpgParams {
     /// Adam on `-mean Q(s, mu(s))` (Lillicrap et al.: 1e-4).
     pub actor_adam: AdamParams,
     /// Standard deviation of the Gaussian noise added to `mu(s)` while
-    /// collecting, in the `[-1, 1]` action units (0.1, as TD3's DDPG; the
-    /// issue asks for Gaussian rather than Ornstein-Uhlenbeck noise).
+    /// collecting, in the `[-1, 1]` action units (0.1, as TD3's DDPG, whose
+    /// Gaussian noise does as well as Ornstein-Uhlenbeck's; Fujimoto et al. 2018).
     pub exploration_std: f64,
     /// How the actor's target follows it (Lillicrap et al.: Polyak 0.001).
     pub actor_target_update: TargetUpdate,

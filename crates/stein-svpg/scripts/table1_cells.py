@@ -1,8 +1,10 @@
 """The rows of docs/stein-svpg.md's tables of svpg-table1 and svpg-stated cells, read from the cells.
 
-`python3 table1_cells.py CELLS [OTHER_CELLS] [--task swingup]` reads every
-`c0-*-s*.json` cell in CELLS (for instance `docs/results/paper/svpg-table1/cells`)
-and prints, per configuration and seed, the best of the agents' deterministic
+`python3 table1_cells.py CELLS [OTHER_CELLS] [--task swingup]` reads the cells
+of an experiment's folder in a sweep (for instance `docs/results/paper/svpg-table1`:
+its `cells.json` names each cell's key in the sweep's `cells/`), or every
+`c0-*-s*.json` cell of a folder in the layout before cells were keyed by
+content (the probes under `docs/results/probes/*/cells`), and prints, per configuration and seed, the best of the agents' deterministic
 test returns after training (the report's `*_best`), the best agent's training
 return at iterations 100, 200, ..., then per configuration the mean over seeds,
 the seed-mean curve peak (the report's `*_curve_peak`) and each seed's highest
@@ -25,8 +27,18 @@ ORDER = [f"{e}_{t}_{m}" for e in ("a2c", "reinforce", "reinforce_returns") for t
 
 
 def load(folder):
+    folder = pathlib.Path(folder)
+    index = folder / "cells.json"
+    if index.is_file():
+        store = folder.parent / "cells"
+        cells = {}
+        for entry in json.loads(index.read_text()):
+            files = sorted(store.glob(entry["key"] + "-*.json"))
+            if files:
+                cells[(entry["label"], entry["seed"])] = json.loads(files[0].read_text())["value"]
+        return cells
     cells = {}
-    for p in sorted(pathlib.Path(folder).glob("c0-*-s*.json")):
+    for p in sorted(folder.glob("c0-*-s*.json")):
         m = re.fullmatch(r"c0-(.+)-s(\d+)\.json", p.name)
         if not m:
             continue

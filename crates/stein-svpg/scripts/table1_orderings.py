@@ -1,9 +1,10 @@
 """How robustly a set of svpg-table1 or svpg-stated cells shows Table 1's ordering on swing-up.
 
 `python3 table1_orderings.py CELLS [--at 20,40,80]` reads every
-`c0-{estimator}_swingup_{method}-s{seed}.json` cell in CELLS (for instance
-`docs/results/paper/svpg-table1/cells`, or `DIR/svpg-table1/cells` or
-`DIR/svpg-stated/cells` of a quick run over many seeds) and prints, per estimator and for both statistics the
+`{estimator}_swingup_{method}` cell of CELLS, an experiment's folder in a sweep
+(for instance `docs/results/paper/svpg-table1`, or `DIR/svpg-table1` or
+`DIR/svpg-stated` of a quick run over many seeds) or a folder of cells in the
+old layout, as `table1_cells.load` reads them, and prints, per estimator and for both statistics the
 report orders by (the best test return, `*_best`, and the best agent's training
 return over the last 10 iterations, `*_final_return`):
 

@@ -11,8 +11,8 @@ use crate::presets::{AnyEstimator, Estimator, Preset, Recipe};
 use crate::{Method, SampleBudget, Svpg, ValidSvpgParams};
 use serde::{Deserialize, Serialize};
 use stein_sweep::plot::{curve_panels, Curve};
+use stein_sweep::RunCtx;
 use stein_sweep::{Experiment, Metric, Outcome, Table};
-use stein_sweep::{GridOptions, RunCtx, SameAs};
 use stein_sweep::{Result, SweepError};
 
 /// The experiments of this family.
@@ -50,7 +50,7 @@ fn svpg_err(e: crate::SvpgError) -> SweepError {
 }
 
 /// A task: its key in metric names, the registered env, its horizon.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Serialize)]
 struct Task {
     key: &'static str,
     env: &'static str,
@@ -106,7 +106,7 @@ const MOUNTAIN_CAR: Task = Task {
 };
 
 /// How large a run is.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Serialize)]
 struct Scale {
     agents: usize,
     /// Episodes of the task's horizon per agent per iteration.
@@ -326,22 +326,20 @@ fn seed_mean_peak(cells: &[Cell]) -> (f64, f64) {
     peak(&mean)
 }
 
-/// Everything a cell's numbers depend on besides its seed. Its `Debug` text is
-/// stored with the cell ([`GridOptions::settings`]), so that a change of any of
-/// it makes `--resume` compute the cell again rather than reuse it. `budget`
-/// is derived from `params`, and recorded beside them because it is what
-/// the library makes of them: a change of that rule under the same settings
-/// (Joint's whole-path budget once covered one particle's samples) must not
-/// leave a cell looking current.
+/// Everything a cell's numbers depend on besides its seed: the task, the
+/// preset that builds its params and estimator, the scale, and the sample
+/// budget the library makes of the params. [`CellSetup::config`] is the cell's
+/// config for the sweep engine, so that a change of any of it is another cell.
+/// The budget is derived from the params and recorded beside them because it
+/// is what the library makes of them: a change of that rule under the same
+/// settings (Joint's whole-path budget once covered one particle's samples)
+/// must not leave a cell looking current.
 #[derive(Debug, Clone)]
 struct CellSetup {
     task: Task,
+    preset: Preset,
     estimator: AnyEstimator,
     params: ValidSvpgParams,
-    #[cfg_attr(
-        not(test),
-        expect(dead_code, reason = "recorded through the Debug text only")
-    )]
     budget: SampleBudget,
     scale: Scale,
 }
@@ -368,6 +366,7 @@ impl CellSetup {
         let (params, estimator) = preset.build().map_err(svpg_err)?;
         Ok(CellSetup {
             task,
+            preset,
             estimator,
             budget: params.budget(),
             params,
@@ -375,8 +374,13 @@ impl CellSetup {
         })
     }
 
-    fn settings(&self) -> String {
-        format!("{self:?}")
+    fn config(&self) -> serde_json::Value {
+        serde_json::json!({
+            "task": self.task,
+            "preset": self.preset,
+            "scale": self.scale,
+            "budget": self.budget,
+        })
     }
 }
 
@@ -396,21 +400,19 @@ fn run_cell(ctx: &RunCtx, config: &str, seed: u64, setup: &CellSetup) -> Result<
 }
 
 /// Every cell of `configs` (whose setups are `setups`, in order) over the
-/// sweep's seeds, each setup's settings stored with its cells.
-fn run_grid(
-    ctx: &RunCtx,
-    configs: &[String],
-    setups: &[CellSetup],
-    same: &[(&str, SameAs)],
-) -> Result<Vec<Vec<Cell>>> {
+/// sweep's seeds. A cell is its setup's config and its seed: the experiments
+/// that run the same setup (svpg-alpha's alpha = 10 and Independent cells are
+/// svpg-stated's A2C swing-up ones) share its cells, computed once in a sweep
+/// that runs both.
+fn run_grid(ctx: &RunCtx, configs: &[String], setups: &[CellSetup]) -> Result<Vec<Vec<Cell>>> {
     ctx.progress
         .set_length((configs.len() * ctx.seeds.len()) as u64);
-    let settings: Vec<String> = setups.iter().map(CellSetup::settings).collect();
-    let options = GridOptions {
-        same,
-        settings: &settings,
-    };
-    ctx.over_grid_with(configs, options, |config, seed, _rng| {
+    let grid: Vec<(String, serde_json::Value)> = configs
+        .iter()
+        .zip(setups)
+        .map(|(c, s)| (c.clone(), s.config()))
+        .collect();
+    ctx.over_shared_grid(&grid, |config, seed| {
         let i = configs
             .iter()
             .position(|c| c == config)
@@ -527,7 +529,7 @@ impl MethodGrid {
             .iter()
             .map(|&(est, task, method)| CellSetup::new(task, est, method, 10.0, scale, recipe))
             .collect::<Result<Vec<_>>>()?;
-        let cells = run_grid(ctx, &configs, &setups, &[])?;
+        let cells = run_grid(ctx, &configs, &setups)?;
         Ok(MethodGrid {
             agents: scale.agents,
             grid,
@@ -845,27 +847,8 @@ fn alpha_sweep(ctx: &RunCtx) -> Result<Outcome> {
         ("independent", Method::Independent, 10.0),
     ];
     let configs: Vec<String> = grid.iter().map(|g| g.0.to_string()).collect();
-    // alpha = 10 and Independent are svpg-stated's A2C swing-up cells of the same
-    // seed: `run_cell` depends on the config name only for its scratch folder.
-    // When both experiments run in one sweep they are computed once.
-    let same = [
-        (
-            "alpha10",
-            SameAs {
-                experiment: "svpg-stated",
-                call: 0,
-                config: "a2c_swingup_svpg",
-            },
-        ),
-        (
-            "independent",
-            SameAs {
-                experiment: "svpg-stated",
-                call: 0,
-                config: "a2c_swingup_independent",
-            },
-        ),
-    ];
+    // alpha = 10 and Independent are svpg-stated's A2C swing-up cells of the
+    // same seed (the same setup, hence the same cells).
     let setups = grid
         .iter()
         .map(|&(_, method, alpha)| {
@@ -879,7 +862,7 @@ fn alpha_sweep(ctx: &RunCtx) -> Result<Outcome> {
             )
         })
         .collect::<Result<Vec<_>>>()?;
-    let cells = run_grid(ctx, &configs, &setups, &same)?;
+    let cells = run_grid(ctx, &configs, &setups)?;
     let mut out = Outcome::default();
     let mut table = Table::new(&["config", "seed", "best_test"]);
     let mut best_curves = Vec::new();
@@ -971,7 +954,7 @@ fn easy(ctx: &RunCtx) -> Result<Outcome> {
             CellSetup::new(task, Estimator::A2c, method, 10.0, scale, Recipe::Stated)
         })
         .collect::<Result<Vec<_>>>()?;
-    let cells = run_grid(ctx, &configs, &setups, &[])?;
+    let cells = run_grid(ctx, &configs, &setups)?;
     let mut out = Outcome::default();
     let mut table = Table::new(&["config", "seed", "iterations_to_solve", "best_test"]);
     for (k, ((task, target, method), config)) in grid.iter().zip(&configs).enumerate() {
@@ -1097,16 +1080,16 @@ mod tests {
     }
 
     #[test]
-    fn a_cells_settings_change_with_anything_it_runs() {
+    fn a_cells_config_changes_with_anything_it_runs() {
         use stein_sweep::Profile;
         let setup = |task, est, method, alpha| {
             CellSetup::new(task, est, method, alpha, Scale::paper(), Recipe::Stated)
                 .unwrap()
-                .settings()
+                .config()
         };
         let base = setup(SWINGUP_BOX2D, Estimator::A2c, Method::Svpg, 10.0);
-        // svpg-alpha's alpha = 10 cell borrows svpg-stated's A2C SVPG swing-up
-        // cell, so the two must record the same settings.
+        // svpg-alpha's alpha = 10 cell is svpg-stated's A2C SVPG swing-up
+        // cell, so the two must have the same config.
         assert_eq!(
             base,
             setup(swingup(Profile::Paper), Estimator::A2c, Method::Svpg, 10.0)
@@ -1125,11 +1108,14 @@ mod tests {
                 Recipe::Stated,
             )
             .unwrap()
-            .settings(),
+            .config(),
         ] {
             assert_ne!(base, other);
         }
-        assert!(base.contains("RllabCartpoleSwingupBox2d-v0"), "{base}");
+        assert!(
+            base.to_string().contains("RllabCartpoleSwingupBox2d-v0"),
+            "{base}"
+        );
     }
 
     #[test]
@@ -1178,7 +1164,7 @@ mod tests {
         assert_eq!(joint.budget.agents, 1);
         assert_eq!(joint.budget.envs_per_agent, 16 * 20);
         assert_eq!(joint.budget.whole_path_samples, Some(80_000));
-        assert_ne!(joint.settings(), setup.settings());
+        assert_ne!(joint.config(), setup.config());
         assert_eq!(p.agent.weight_init, WeightInit::GlorotUniform);
         assert_eq!(p.agent.actor_output_gain, 1.0);
         assert_eq!(p.policy_adam.lr, 5e-3);

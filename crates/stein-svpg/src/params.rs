@@ -324,7 +324,7 @@ impl ValidSvpgParams {
 }
 
 /// Each ensemble agent's samples per iteration ([`ValidSvpgParams::budget`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub struct SampleBudget {
     /// Agents in the ensemble: 1 for Joint, else `num_particles`.
     pub agents: usize,

@@ -19,7 +19,7 @@ pub enum Command {
     /// The registered experiments, each with the paper result it reproduces.
     List,
     /// Runs experiments as a sweep of cells (experiment x config x seed) into DIR:
-    /// DIR/NAME/cells/*.json, DIR/NAME/{summary.json, metrics.csv, report.md, plots},
+    /// DIR/cells/KEY-PATH.json, DIR/NAME/{cells.json, summary.json, metrics.csv, report.md, plots},
     /// DIR/report.md and DIR/report.html (docs/reproduce.md).
     Reproduce {
         /// Experiments to run (default: every registered experiment).
@@ -44,12 +44,6 @@ pub enum Command {
         /// Discard the chosen experiments' stored cells in --out and start over.
         #[arg(long)]
         fresh: bool,
-        /// With --resume: write the settings the experiments record now into
-        /// their stored cells that were written before cells kept settings
-        /// (values untouched). Only after one such cell, computed again, came
-        /// out identical (docs/reproduce.md).
-        #[arg(long, requires = "resume")]
-        record_settings: bool,
         /// Run only shard K of N (1 <= K <= N) of the cells and write cells only;
         /// join the shards' folders with `cargo xtask merge`.
         #[arg(long, value_name = "K/N")]
@@ -70,6 +64,13 @@ pub enum Command {
         /// Exit with code 1 when a threshold fails.
         #[arg(long)]
         strict: bool,
+    },
+    /// Moves a sweep stored before cells were keyed by content (DIR/NAME/cells/
+    /// c{call}-{config}-s{seed}.json) to today's layout (DIR/cells/KEY-PATH.json),
+    /// recomputing nothing, and writes its reports again from the moved cells.
+    Migrate {
+        /// The sweep's output folder.
+        dir: PathBuf,
     },
     /// Writes the guide's results page from a finished report: DIR/report.md
     /// as TO, its plots copied beside it (docs/results/NAME/*.png).
@@ -217,39 +218,49 @@ fn canonical_command(
     s
 }
 
-/// Checks the stored cells of the chosen experiments in `out` against the run's
-/// settings, before anything is written. Returns whether any exist. A cell that
-/// does not parse is passed over here: the sweep moves it aside and computes it
-/// again (a merge leaves it out).
+/// Checks the folder `out` against the run before anything is written:
+/// returns whether the chosen experiments have cells there already. A sweep
+/// of another profile, or one stored before cells were keyed by content
+/// (`migrate` moves it), is a usage error.
 fn check_stored(out: &Path, chosen: &[Experiment], profile: Profile) -> Result<bool> {
+    let names: Vec<&str> = chosen.iter().map(|e| e.name).collect();
+    if crate::migrate::has_old_cells(out, &names) {
+        return Err(SweepError::Usage(format!(
+            "{} holds cells stored before cells were keyed by content; move them with \
+             `migrate {}` first",
+            out.display(),
+            out.display()
+        )));
+    }
+    if let Ok(m) = read_manifest(out) {
+        if m.profile != profile && !store::stored_cells(out)?.is_empty() {
+            return Err(SweepError::Usage(format!(
+                "{} holds a sweep with profile {}, but this sweep runs profile {}; use another \
+                 --out or --fresh",
+                out.display(),
+                m.profile.name(),
+                profile.name()
+            )));
+        }
+    }
     let mut any = false;
     for e in chosen {
-        any |= out.join(e.name).join("work").exists();
-        for path in store::stored_cells(out, e.name)? {
-            any = true;
-            let header =
-                store::read_header(&path).map_err(|err| SweepError::Usage(err.to_string()))?;
-            let Some(h) = header else {
-                continue;
-            };
-            if h.experiment != e.name || h.profile != profile {
-                return Err(SweepError::Usage(format!(
-                    "{}: a cell of {} with profile {}, but this sweep runs {} with profile {}; \
-                     use another --out or --fresh",
-                    path.display(),
-                    h.experiment,
-                    h.profile.name(),
-                    e.name,
-                    profile.name()
-                )));
-            }
-        }
+        any |= !store::experiment_keys(out, e.name)?.is_empty();
     }
     Ok(any)
 }
 
 /// Reports the outcome of a finished sweep; thresholds fail with `--strict` only.
 fn conclude(done: &[Finished], out: &Path, strict: bool) -> Result<()> {
+    let unasked = store::unasked_cells(out)?;
+    if !unasked.is_empty() {
+        eprintln!(
+            "note: {} stored cells are asked for by no experiment of {} (computed under other \
+             settings; kept)",
+            unasked.len(),
+            out.display()
+        );
+    }
     let failed: Vec<&str> = done
         .iter()
         .filter(|f| {
@@ -281,7 +292,6 @@ pub struct ReproduceArgs<'a> {
     pub config: Option<&'a Path>,
     pub resume: bool,
     pub fresh: bool,
-    pub record_settings: bool,
     pub shard: Option<&'a str>,
     pub strict: bool,
 }
@@ -349,12 +359,7 @@ pub fn reproduce(a: ReproduceArgs) -> Result<()> {
     std::fs::create_dir_all(a.out).map_err(SweepError::io(a.out))?;
     if a.fresh {
         for e in &chosen {
-            for sub in ["cells", "work"] {
-                let d = a.out.join(e.name).join(sub);
-                if d.exists() {
-                    std::fs::remove_dir_all(&d).map_err(SweepError::io(&d))?;
-                }
-            }
+            discard_cells(a.out, e.name)?;
         }
     }
     write_manifest(
@@ -375,7 +380,6 @@ pub fn reproduce(a: ReproduceArgs) -> Result<()> {
         seeds,
         out: a.out.to_path_buf(),
         policy: shard.map_or(Policy::All, Policy::Shard),
-        record_settings: a.record_settings,
         provenance: report::Provenance { commit, command },
     })?;
     if let Some(s) = shard {
@@ -386,6 +390,61 @@ pub fn reproduce(a: ReproduceArgs) -> Result<()> {
         return Ok(());
     }
     conclude(&done, a.out, a.strict)
+}
+
+/// Removes the cells experiment `name` asked for in `out`, with its index
+/// and the cells' scratch folders (`--fresh`). A cell another experiment
+/// shares goes too, and is computed again when that one runs.
+fn discard_cells(out: &Path, name: &str) -> Result<()> {
+    let keys = store::experiment_keys(out, name)?;
+    for path in store::stored_cells(out)? {
+        let file = path.file_name().map(|f| f.to_string_lossy().to_string());
+        if file.is_some_and(|f| keys.iter().any(|k| f.starts_with(&format!("{k}-")))) {
+            std::fs::remove_file(&path).map_err(SweepError::io(&path))?;
+        }
+    }
+    for k in &keys {
+        let work = out.join(store::WORK_DIR).join(k);
+        if work.exists() {
+            std::fs::remove_dir_all(&work).map_err(SweepError::io(&work))?;
+        }
+    }
+    let index = out.join(name).join(store::INDEX_FILE);
+    if index.exists() {
+        std::fs::remove_file(&index).map_err(SweepError::io(&index))?;
+    }
+    Ok(())
+}
+
+/// Moves the sweep in `dir` from the layout of cells named by call order to
+/// content keys ([`crate::migrate`]), then writes its reports from the moved
+/// cells, as `merge` writes them from a shard's.
+pub fn migrate(registry: &Registry, dir: &Path) -> Result<()> {
+    let m = read_manifest(dir)?;
+    let chosen = registry.select(&m.experiments)?;
+    let names: Vec<&str> = chosen.iter().map(|e| e.name).collect();
+    if !crate::migrate::has_old_cells(dir, &names) {
+        return Err(SweepError::Usage(format!(
+            "{} holds no cells of the old layout (DIR/NAME/cells/c*.json)",
+            dir.display()
+        )));
+    }
+    let done = crate::sweep::run(&Sweep {
+        experiments: chosen,
+        profile: m.profile,
+        seeds: m.seeds.clone(),
+        out: dir.to_path_buf(),
+        policy: Policy::Migrate,
+        provenance: report::Provenance {
+            commit: m.commit.clone(),
+            command: m.command.clone(),
+        },
+    })?;
+    eprintln!(
+        "migrate: {} experiments moved to content-keyed cells",
+        done.len()
+    );
+    conclude(&done, dir, false)
 }
 
 pub fn merge(registry: &Registry, dirs: &[PathBuf], out: &Path, strict: bool) -> Result<()> {
@@ -416,49 +475,47 @@ pub fn merge(registry: &Registry, dirs: &[PathBuf], out: &Path, strict: bool) ->
     let mut cell_paths: Vec<NumericPath> = Vec::new();
     for d in dirs {
         check_stored(d, &chosen, first.profile)?;
-        for e in &chosen {
-            for src in store::stored_cells(d, e.name)? {
-                let Some(file) = src.file_name() else {
-                    continue;
-                };
-                let Some(header) = store::read_header(&src)? else {
-                    eprintln!(
-                        "warning: {}: not a readable cell (truncated or garbled); left out of the merge",
-                        src.display()
-                    );
-                    continue;
-                };
-                cell_paths.extend(header.numeric_path);
-                let dst = out.join(e.name).join("cells").join(file);
-                let same_file = dst.canonicalize().ok() == src.canonicalize().ok();
-                if same_file || copies.iter().any(|(s, t)| t == &dst && s == &src) {
-                    continue;
-                }
-                let clash = |other: &Path| -> Result<bool> {
-                    let a = std::fs::read(&src).map_err(SweepError::io(&src))?;
-                    let b = std::fs::read(other).map_err(SweepError::io(other))?;
-                    Ok(a != b)
-                };
-                let dst_readable = dst.exists() && store::read_header(&dst)?.is_some();
-                if dst_readable && clash(&dst)? {
+        for src in store::stored_cells(d)? {
+            let Some(file) = src.file_name() else {
+                continue;
+            };
+            let Some(header) = store::read_header(&src)? else {
+                eprintln!(
+                    "warning: {}: not a readable cell (truncated or garbled); left out of the merge",
+                    src.display()
+                );
+                continue;
+            };
+            cell_paths.extend(header.numeric_path);
+            let dst = out.join(store::CELLS_DIR).join(file);
+            let same_file = dst.canonicalize().ok() == src.canonicalize().ok();
+            if same_file || copies.iter().any(|(s, t)| t == &dst && s == &src) {
+                continue;
+            }
+            let clash = |other: &Path| -> Result<bool> {
+                let a = std::fs::read(&src).map_err(SweepError::io(&src))?;
+                let b = std::fs::read(other).map_err(SweepError::io(other))?;
+                Ok(a != b)
+            };
+            let dst_readable = dst.exists() && store::read_header(&dst)?.is_some();
+            if dst_readable && clash(&dst)? {
+                return Err(SweepError::Usage(format!(
+                    "{} and {} hold different results for the same cell",
+                    src.display(),
+                    dst.display()
+                )));
+            }
+            if let Some((s, _)) = copies.iter().find(|(_, t)| t == &dst) {
+                if clash(s)? {
                     return Err(SweepError::Usage(format!(
                         "{} and {} hold different results for the same cell",
                         src.display(),
-                        dst.display()
+                        s.display()
                     )));
                 }
-                if let Some((s, _)) = copies.iter().find(|(_, t)| t == &dst) {
-                    if clash(s)? {
-                        return Err(SweepError::Usage(format!(
-                            "{} and {} hold different results for the same cell",
-                            src.display(),
-                            s.display()
-                        )));
-                    }
-                    continue;
-                }
-                copies.push((src, dst));
+                continue;
             }
+            copies.push((src, dst));
         }
     }
     for (src, dst) in &copies {
@@ -476,9 +533,7 @@ pub fn merge(registry: &Registry, dirs: &[PathBuf], out: &Path, strict: bool) ->
         let bytes = std::fs::read(src).map_err(SweepError::io(src))?;
         store::write_atomic(dst, &bytes)?;
     }
-    for e in &chosen {
-        store::merge_cell_seconds(out, dirs, e.name)?;
-    }
+    store::merge_cell_seconds(out, dirs)?;
     let commit = commits.join(", ");
     let merged_paths = union_paths(
         manifests
@@ -517,7 +572,6 @@ pub fn merge(registry: &Registry, dirs: &[PathBuf], out: &Path, strict: bool) ->
         seeds: first.seeds.clone(),
         out: out.to_path_buf(),
         policy: Policy::LoadOnly,
-        record_settings: false,
         provenance: report::Provenance {
             commit,
             command: first.command.clone(),
@@ -582,7 +636,6 @@ pub fn execute(registry: &Registry, command: &Command) -> Result<()> {
             config,
             resume,
             fresh,
-            record_settings,
             shard,
             strict,
         } => reproduce(ReproduceArgs {
@@ -594,11 +647,11 @@ pub fn execute(registry: &Registry, command: &Command) -> Result<()> {
             config: config.as_deref(),
             resume: *resume,
             fresh: *fresh,
-            record_settings: *record_settings,
             shard: shard.as_deref(),
             strict: *strict,
         }),
         Command::Merge { dirs, out, strict } => merge(registry, dirs, out, *strict),
+        Command::Migrate { dir } => migrate(registry, dir),
         Command::ResultsPage { from, paper, to } => {
             report::results_page(from, paper.as_deref(), to)
         }

@@ -18,6 +18,7 @@ pub mod cli;
 pub mod error;
 pub mod experiment;
 pub mod manifest;
+pub mod migrate;
 pub mod numeric;
 pub mod plot;
 pub mod report;
@@ -30,6 +31,4 @@ pub use error::{Result, SweepError};
 pub use experiment::{mean_std, Finished, Metric, Op, Outcome, Profile, Table, Threshold};
 pub use numeric::NumericPath;
 pub use seeds::SeedSet;
-pub use sweep::{
-    name_key, seeded_rng, Experiment, GridOptions, Policy, RunCtx, SameAs, Shard, Sweep,
-};
+pub use sweep::{cell_key, name_key, seeded_rng, Experiment, Policy, RunCtx, Shard, Sweep};

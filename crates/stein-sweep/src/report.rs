@@ -634,21 +634,28 @@ fn wall_time_table(dir: &Path) -> Result<String> {
     let mut entries: Vec<_> = std::fs::read_dir(dir)
         .map_err(SweepError::io(dir))?
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.join("cells").is_dir())
+        .filter(|p| p.join(store::INDEX_FILE).is_file())
         .collect();
     entries.sort();
+    let seconds = store::read_cell_seconds(&dir.join(store::CELL_SECONDS_FILE));
+    let stored: std::collections::BTreeSet<String> = store::stored_cells(dir)?
+        .iter()
+        .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .collect();
     for exp in entries {
         let name = exp
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
-        let cells = store::stored_cells(dir, &name)?.len();
-        let path = exp.join(store::CELL_SECONDS_FILE);
-        let times: std::collections::BTreeMap<String, f64> = if path.is_file() {
-            read_json(&path)?
-        } else {
-            Default::default()
-        };
+        let keys = store::experiment_keys(dir, &name)?;
+        let cells = keys
+            .iter()
+            .filter(|k| stored.iter().any(|f| f.starts_with(&format!("{k}-"))))
+            .count();
+        let times: std::collections::BTreeMap<&String, f64> = keys
+            .iter()
+            .filter_map(|k| seconds.get(k).map(|s| (k, *s)))
+            .collect();
         let mut t: Vec<f64> = times.values().copied().filter(|v| v.is_finite()).collect();
         t.sort_by(f64::total_cmp);
         let minutes = |v: f64| format!("{:.1}", v / 60.0);
@@ -718,7 +725,7 @@ mod tests {
         let (quick, docs) = (root.join("results"), root.join("docs"));
         let paper = docs.join("results").join("paper");
         for (dir, name) in [(&quick, "exp-a"), (&paper, "exp-a")] {
-            std::fs::create_dir_all(dir.join(name).join("cells")).unwrap();
+            std::fs::create_dir_all(dir.join(name)).unwrap();
             std::fs::write(dir.join(name).join("plot.png"), b"png").unwrap();
             let report = format!(
                 "# steinrl: reproduced results\n\n| [{name}](#{name}) | quick |\n\n## {name}\n\n![plot.png]({name}/plot.png)\n"
@@ -738,12 +745,24 @@ mod tests {
             );
             std::fs::write(dir.join("exp-a").join("summary.json"), summary).unwrap();
         }
-        for c in ["c0-x-s0.json", "c0-x-s1.json", "c0-x-s2.json"] {
-            std::fs::write(paper.join("exp-a").join("cells").join(c), b"{}").unwrap();
+        // exp-a asked for three cells, all stored, two with a recorded time
+        // (and the store holds a cell of another experiment).
+        std::fs::create_dir_all(paper.join(store::CELLS_DIR)).unwrap();
+        for k in ["k0", "k1", "k2", "other"] {
+            let file = paper
+                .join(store::CELLS_DIR)
+                .join(format!("{k}-unrecorded.json"));
+            std::fs::write(file, b"{}").unwrap();
         }
         std::fs::write(
-            paper.join("exp-a").join(store::CELL_SECONDS_FILE),
-            br#"{"c0-x-s0": 60.0, "c0-x-s1": 180.0}"#,
+            paper.join("exp-a").join(store::INDEX_FILE),
+            br#"[{"label": "x", "seed": 0, "key": "k0"}, {"label": "x", "seed": 1, "key": "k1"},
+                 {"label": "x", "seed": 2, "key": "k2"}]"#,
+        )
+        .unwrap();
+        std::fs::write(
+            paper.join(store::CELL_SECONDS_FILE),
+            br#"{"k0": 60.0, "k1": 180.0, "other": 1000.0}"#,
         )
         .unwrap();
         let page = docs.join("results.md");

@@ -2,19 +2,17 @@
 //! stored cells of an experiment and the wall time each computed cell took.
 
 use crate::error::{Result, SweepError};
-use crate::experiment::Profile;
-use crate::numeric::NumericPath;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// The header of a stored cell, read without its value (validation, merge).
-#[derive(Deserialize)]
-pub struct CellHeader {
-    pub experiment: String,
-    pub profile: Profile,
-    #[serde(default)]
-    pub numeric_path: Option<NumericPath>,
+/// One entry of an experiment's `cells.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IndexEntry {
+    /// The experiment's name for the config (`""` for `over_seeds`).
+    pub label: String,
+    pub seed: u64,
+    pub key: String,
 }
 
 /// Moves an unreadable file aside to `<name>.corrupt` (or `<name>.corrupt-2`,
@@ -64,45 +62,60 @@ pub fn remove_temp_files(dir: &Path) -> Result<()> {
     Ok(())
 }
 
-/// The file beside an experiment's `cells/` folder that keeps the seconds each
-/// computed cell took, across runs: `timing.json` holds one run only, and a
-/// sweep at the paper's scale runs over many sessions.
+/// The folder of a sweep's cells, shared by its experiments: `DIR/cells`.
+pub const CELLS_DIR: &str = "cells";
+
+/// The folder of the cells' scratch folders (checkpoints): `DIR/work/<key>`.
+pub const WORK_DIR: &str = "work";
+
+/// An experiment's index of the cells it asked for: `DIR/NAME/cells.json`.
+pub const INDEX_FILE: &str = "cells.json";
+
+/// The file beside `DIR/cells` that keeps the seconds each computed cell
+/// took, by key, across runs: `timing.json` holds one run only, and a sweep at
+/// the paper's scale runs over many sessions.
 pub const CELL_SECONDS_FILE: &str = "cell_seconds.json";
 
-/// Adds (or replaces) `stem`'s entry in `<cells_dir>/../cell_seconds.json`.
-/// An unreadable file is started afresh rather than failing the cell: these
-/// are timings, never results.
-pub fn record_cell_seconds(cells_dir: &Path, stem: &str, seconds: f64) -> Result<()> {
-    let Some(dir) = cells_dir.parent() else {
-        return Ok(());
-    };
-    let path = dir.join(CELL_SECONDS_FILE);
+/// Adds (or replaces) `key`'s entry in `DIR/cell_seconds.json`. An
+/// unreadable file is started afresh rather than failing the cell: these are
+/// timings, never results.
+pub fn record_cell_seconds(out: &Path, key: &str, seconds: f64) -> Result<()> {
+    let path = out.join(CELL_SECONDS_FILE);
     let mut map = read_cell_seconds(&path);
-    map.insert(stem.to_string(), seconds);
+    map.insert(key.to_string(), seconds);
     write_atomic(&path, serde_json::to_string_pretty(&map)?.as_bytes())
 }
 
 /// The cells' seconds kept in `path` (empty if absent or unreadable).
-fn read_cell_seconds(path: &Path) -> BTreeMap<String, f64> {
+pub fn read_cell_seconds(path: &Path) -> BTreeMap<String, f64> {
     std::fs::read(path)
         .ok()
         .and_then(|b| serde_json::from_slice(&b).ok())
         .unwrap_or_default()
 }
 
-/// Joins the cells' seconds of experiment `name` in the shard folders `dirs`
-/// into `out`'s, so that a merged sweep keeps every computed cell's time.
-pub fn merge_cell_seconds(out: &Path, dirs: &[PathBuf], name: &str) -> Result<()> {
-    let path = out.join(name).join(CELL_SECONDS_FILE);
+/// Joins the cells' seconds of the shard folders `dirs` into `out`'s, so that
+/// a merged sweep keeps every computed cell's time.
+pub fn merge_cell_seconds(out: &Path, dirs: &[PathBuf]) -> Result<()> {
+    let path = out.join(CELL_SECONDS_FILE);
     let mut map = read_cell_seconds(&path);
     let before = map.clone();
     for d in dirs {
-        map.extend(read_cell_seconds(&d.join(name).join(CELL_SECONDS_FILE)));
+        map.extend(read_cell_seconds(&d.join(CELL_SECONDS_FILE)));
     }
     if map.is_empty() || map == before {
         return Ok(());
     }
     write_atomic(&path, serde_json::to_string_pretty(&map)?.as_bytes())
+}
+
+/// The header of a stored cell, read without its value (merge).
+#[derive(Deserialize)]
+pub struct CellHeader {
+    pub key: String,
+    pub seed: u64,
+    #[serde(default)]
+    pub numeric_path: Option<crate::numeric::NumericPath>,
 }
 
 /// The header of the stored cell at `path`, or None when the file does not
@@ -112,9 +125,9 @@ pub fn read_header(path: &Path) -> Result<Option<CellHeader>> {
     Ok(serde_json::from_slice(&bytes).ok())
 }
 
-/// The stored cells of experiment `name` under `out` (file paths, sorted).
-pub fn stored_cells(out: &Path, name: &str) -> Result<Vec<PathBuf>> {
-    let dir = out.join(name).join("cells");
+/// The stored cell files under `out` (paths, sorted).
+pub fn stored_cells(out: &Path) -> Result<Vec<PathBuf>> {
+    let dir = out.join(CELLS_DIR);
     if !dir.is_dir() {
         return Ok(Vec::new());
     }
@@ -130,6 +143,41 @@ pub fn stored_cells(out: &Path, name: &str) -> Result<Vec<PathBuf>> {
         .collect();
     v.sort();
     Ok(v)
+}
+
+/// The stored cells under `out` that no experiment's index names: cells
+/// computed under settings no experiment asks for now (kept, never deleted).
+pub fn unasked_cells(out: &Path) -> Result<Vec<PathBuf>> {
+    let mut asked = std::collections::BTreeSet::new();
+    for e in std::fs::read_dir(out).map_err(SweepError::io(out))? {
+        let dir = e.map_err(SweepError::io(out))?.path();
+        if dir.join(INDEX_FILE).is_file() {
+            if let Some(name) = dir.file_name().and_then(|n| n.to_str()) {
+                asked.extend(experiment_keys(out, name)?);
+            }
+        }
+    }
+    Ok(stored_cells(out)?
+        .into_iter()
+        .filter(|p| {
+            let name = p.file_name().map(|n| n.to_string_lossy().to_string());
+            let key = name.as_deref().and_then(|n| n.split('-').next());
+            !key.is_some_and(|k| asked.contains(k))
+        })
+        .collect())
+}
+
+/// The keys of the cells experiment `name` asked for in `out` (its
+/// `cells.json`; empty if it has none).
+pub fn experiment_keys(out: &Path, name: &str) -> Result<Vec<String>> {
+    let path = out.join(name).join(INDEX_FILE);
+    if !path.is_file() {
+        return Ok(Vec::new());
+    }
+    let bytes = std::fs::read(&path).map_err(SweepError::io(&path))?;
+    let index: Vec<IndexEntry> = serde_json::from_slice(&bytes)
+        .map_err(|e| SweepError::Sweep(format!("{}: {e}", path.display())))?;
+    Ok(index.into_iter().map(|e| e.key).collect())
 }
 
 #[cfg(test)]

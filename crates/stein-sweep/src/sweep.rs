@@ -1,29 +1,30 @@
-//! Sweeps: experiment x config x seed cells, stored one JSON file per finished
-//! cell, run in parallel, resumed, sharded and merged.
+//! Sweeps: experiment x config x seed cells, each stored as one JSON file under
+//! its content key, run in parallel, resumed, sharded and merged.
 //!
-//! Every cell draws from its own `ChaCha8Rng`: the key is a hash of the
-//! experiment's name (and, for [`RunCtx::over_grid`], of the config) and the
-//! stream is the seed, so a cell's numbers do not depend on which other cells
-//! run, in which order, nor on the thread count.
+//! **A cell is its content.** Its key is a stable hash of what it computes:
+//! the serialised config (everything the cell depends on besides the seed),
+//! the seed, and the name of the RNG stream the engine gives it, if any
+//! ([`cell_key`]). Its file is `DIR/cells/<key>-<path>.json`, where `<path>`
+//! names the CPU paths it was computed on ([`NumericPath`]): the same
+//! computation on another path may differ in its last bits, so it is another
+//! file, found when no cell of this path is stored (with a warning). Two
+//! experiments that ask for the same config and seed get the same cell: a
+//! sweep that runs both computes it once, whichever asks first, while the
+//! other waits for it on its own thread. No cell depends on the order of the
+//! calls that ask for it, nor on the thread count.
 //!
-//! A finished cell is written atomically to `DIR/NAME/cells/<cell>.json` and the
-//! value the experiment aggregates is always the one read back from that JSON, so
-//! a sweep that computed every cell, one that reused stored cells (`--resume`) and
-//! one that joins shards (`merge`) aggregate the same numbers bit for bit.
+//! A changed setting is a changed config, hence a new key: a resumed sweep
+//! computes the cell again and never reuses one computed under other settings.
+//! The value an experiment aggregates is always the one read back from the
+//! file, so a sweep that computed every cell, one that reused stored cells
+//! (`--resume`) and one that joins shards (`merge`) aggregate the same numbers
+//! bit for bit. A stored cell that cannot be read back (truncated, garbled, or
+//! holding another key) is moved aside to `<file>.corrupt` (never deleted),
+//! the move is reported on stderr, and the cell is computed again.
 //!
-//! A stored cell that cannot be read back (truncated, garbled, or written by
-//! another version of the experiment) is not done: it is moved aside to
-//! `<cell>.json.corrupt` (never deleted), the move is reported on stderr, and the
-//! cell is computed again.
-//!
-//! Experiments run side by side, each on a thread of its own, and hand their
-//! cells to the global rayon pool. A cell that computes exactly what a cell of
-//! another experiment computes ([`SameAs`], for instance svpg-alpha's alpha = 10
-//! and svpg-stated's A2C SVPG on swing-up) is taken from that experiment when
-//! both run in one sweep: the borrowing experiment waits, on its own thread, for
-//! the other's cell to be stored and stores a copy under its own name. Its cell
-//! file holds the same bytes as if it had computed the cell itself, so the
-//! report is the same either way.
+//! Each experiment's folder keeps `cells.json`, the index of the cells it
+//! asked for (label, seed, key, in the order asked), which `--fresh`, the
+//! wall-time table and readers use to find an experiment's cells.
 
 use crate::error::{Result, SweepError};
 use crate::experiment::{Finished, Outcome, Profile};
@@ -31,14 +32,16 @@ use crate::numeric::{NumericPath, PathCounts};
 use crate::report;
 use crate::seeds::SeedSet;
 use crate::store::{
-    move_aside, move_aside_as, record_cell_seconds, remove_temp_files, write_atomic,
+    move_aside, record_cell_seconds, remove_temp_files, write_atomic, IndexEntry, CELLS_DIR,
+    INDEX_FILE, WORK_DIR,
 };
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use serde::de::DeserializeOwned;
+use serde::de::{DeserializeOwned, IgnoredAny};
 use serde::{Deserialize, Serialize};
-use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
+use serde_json::Value;
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
@@ -81,176 +84,214 @@ pub enum Policy {
     Shard(Shard),
     /// None: every cell must be stored already (`merge`).
     LoadOnly,
+    /// None: every cell is read from where the sweep engine stored it before
+    /// cells were keyed by content, and stored under its key (`migrate`).
+    Migrate,
 }
 
 impl Policy {
-    /// Whether cell number `index` of call `call` of `experiment` is computed here.
-    fn computes(self, experiment: &str, call: usize, index: usize) -> bool {
+    /// Whether the cell `key` is computed here.
+    fn computes(self, key: &str) -> bool {
         match self {
             Policy::All => true,
-            Policy::LoadOnly => false,
-            Policy::Shard(s) => shard_of(experiment, call, index, s.count) + 1 == s.index,
+            Policy::LoadOnly | Policy::Migrate => false,
+            Policy::Shard(s) => shard_of(key, s.count) + 1 == s.index,
         }
     }
 }
 
-/// The 0-based shard of a cell: round-robin over the cells of one call in their
-/// order (configs, then seeds), offset by a hash of the experiment's name so that
-/// experiments with fewer cells than shards do not all land on the first shard.
-pub fn shard_of(experiment: &str, call: usize, index: usize, count: usize) -> usize {
-    let offset = (name_key(experiment) % count as u64) as usize;
-    (offset + call + index) % count
+/// The 0-based shard of cell `key` among `count`: by its key, so that every
+/// experiment that asks for a cell assigns it to the same shard.
+pub fn shard_of(key: &str, count: usize) -> usize {
+    (name_key(key) % count as u64) as usize
+}
+
+/// The content key of a cell: 32 hex digits of the 128-bit FNV-1a hash of the
+/// canonical JSON (keys sorted, no spaces) of `{"config", "seed", "stream"}`.
+pub fn cell_key(config: &Value, seed: u64, stream: Option<&str>) -> String {
+    let mut text = String::new();
+    let whole = serde_json::json!({"config": config, "seed": seed, "stream": stream});
+    canonical_json(&whole, &mut text);
+    format!("{:032x}", fnv128(text.as_bytes()))
+}
+
+/// `value` as JSON with every object's keys in sorted order, whatever order
+/// the map keeps them in, and numbers as serde_json writes them.
+fn canonical_json(value: &Value, out: &mut String) {
+    match value {
+        Value::Object(map) => {
+            let mut keys: Vec<&String> = map.keys().collect();
+            keys.sort();
+            out.push('{');
+            for (i, k) in keys.into_iter().enumerate() {
+                if i > 0 {
+                    out.push(',');
+                }
+                out.push_str(&Value::String(k.clone()).to_string());
+                out.push(':');
+                canonical_json(&map[k], out);
+            }
+            out.push('}');
+        }
+        Value::Array(items) => {
+            out.push('[');
+            for (i, v) in items.iter().enumerate() {
+                if i > 0 {
+                    out.push(',');
+                }
+                canonical_json(v, out);
+            }
+            out.push(']');
+        }
+        other => out.push_str(&other.to_string()),
+    }
+}
+
+/// 128-bit FNV-1a.
+fn fnv128(bytes: &[u8]) -> u128 {
+    const OFFSET: u128 = 0x6c62_272e_07bb_0142_62b8_2175_6295_c58d;
+    const PRIME: u128 = 0x0000_0000_0100_0000_0000_0000_0000_013b;
+    bytes
+        .iter()
+        .fold(OFFSET, |h, &b| (h ^ b as u128).wrapping_mul(PRIME))
+}
+
+/// The file-name tag of a numeric path: 8 hex digits of its hash, or
+/// `unrecorded` for cells stored before cells recorded their path.
+pub fn path_tag(path: Option<&NumericPath>) -> String {
+    match path {
+        Some(p) => format!("{:08x}", name_key(&p.to_string()) as u32),
+        None => "unrecorded".into(),
+    }
+}
+
+/// The file name of cell `key` computed on `path`.
+pub fn cell_file_name(key: &str, path: Option<&NumericPath>) -> String {
+    format!("{key}-{}.json", path_tag(path))
 }
 
 /// The stored form of a finished cell.
-#[derive(Serialize, Deserialize)]
-struct CellFile<T> {
-    experiment: String,
-    profile: Profile,
-    call: usize,
-    config: String,
+#[derive(Serialize)]
+struct CellFile<'a, T> {
+    key: &'a str,
+    /// The config as the experiment serialised it (for readers; the key
+    /// covers it).
+    config: &'a Value,
     seed: u64,
-    /// The settings the cell was computed with, as the experiment describes
-    /// them ([`GridOptions::settings`]); absent when it gave none.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    settings: Option<String>,
-    /// The CPU paths the value was computed on; absent in cells stored before
-    /// cells recorded them.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    stream: Option<&'a str>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    numeric_path: Option<&'a NumericPath>,
+    value: T,
+}
+
+/// A stored cell as read back: what is checked, and the value.
+#[derive(Deserialize)]
+struct StoredCell<T> {
+    key: String,
+    seed: u64,
+    #[serde(default)]
     numeric_path: Option<NumericPath>,
+    #[allow(dead_code)]
+    config: IgnoredAny,
     value: T,
 }
 
 /// The book-keeping of one experiment's cells in one run.
 struct Cells {
-    /// `DIR/NAME/cells`.
+    /// `DIR/cells`.
     dir: PathBuf,
-    /// `DIR/NAME/work`: per-cell scratch folders (checkpoints).
+    /// `DIR/work`: per-cell scratch folders (checkpoints).
     work: PathBuf,
+    /// `DIR/NAME/cells.json`.
+    index_path: PathBuf,
     policy: Policy,
-    /// [`Sweep::record_settings`].
-    record_settings: bool,
-    /// The number of `over_*` calls begun so far.
+    /// The number of `over_*` calls begun so far (the old layout's call
+    /// numbers, for `migrate`).
     calls: AtomicUsize,
     computed: AtomicUsize,
     reused: AtomicUsize,
-    /// Cells taken from another experiment of the sweep ([`SameAs`]).
+    /// Cells another experiment of the sweep computed in this run.
     shared: AtomicUsize,
     /// Cells that are neither stored nor computed here (shards, merge).
     missing: Mutex<Vec<String>>,
     /// Seconds spent on each computed cell (timing.json only).
     seconds: Mutex<BTreeMap<String, f64>>,
-    /// Every seed an `over_*` call ran (an experiment may run more than the
-    /// sweep's `--seeds`, e.g. the 5 an issue's threshold averages over).
+    /// Every seed an `over_*` call ran.
     seeds_used: Mutex<BTreeSet<u64>>,
     /// The numeric paths of the cells aggregated, stored and computed.
     paths: Mutex<PathCounts>,
+    /// The cells asked for so far, in order.
+    index: Mutex<Vec<IndexEntry>>,
+    /// `(old file stem, key)` of the cells `migrate` moved.
+    migrated: Mutex<Vec<(String, String)>>,
+    /// `(label, seed) -> key` of the call now running, for [`RunCtx::cell_dir`].
+    current: Mutex<HashMap<(String, u64), String>>,
 }
 
-/// A cell of another experiment that computes the same value: cell (`config`,
-/// seed) of call number `call` of `experiment` (`config` is `""` for
-/// `over_seeds`). The other experiment must come earlier in the registry, so
-/// that no two experiments wait for each other.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct SameAs {
-    pub experiment: &'static str,
-    pub call: usize,
-    pub config: &'static str,
-}
-
-/// What [`RunCtx::over_grid_with`] takes beside the configs.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct GridOptions<'a> {
-    /// Configs whose cells compute what a cell of another experiment computes.
-    pub same: &'a [(&'a str, SameAs)],
-    /// Each config's settings as text, in the order of the configs (or empty:
-    /// none recorded). They are stored in the config's cells, and a stored cell
-    /// whose settings differ from these is stale: it is moved aside to
-    /// `<cell>.json.stale` and computed again, so that changing an experiment's
-    /// settings never reuses cells computed under the old ones. A cell stored
-    /// without settings (before they were recorded) is reused, with a warning.
-    pub settings: &'a [String],
-}
-
-/// The identity of a cell within a sweep.
-type CellKey = (&'static str, usize, String, u64);
-
-/// What the experiments of one sweep tell each other about their cells, so
-/// that an experiment can take a [`SameAs`] cell from another instead of
-/// computing it again.
+/// Who computes which cell in a sweep, so that a cell two experiments ask for
+/// is computed once.
+#[derive(Default)]
 pub struct Board {
-    /// The experiments of the sweep.
-    names: Vec<&'static str>,
-    state: Mutex<BoardState>,
+    /// Cells claimed: the claiming experiment and whether the cell is stored
+    /// (`Some(true)`), failed (`Some(false)`) or being computed (`None`).
+    state: Mutex<HashMap<String, (&'static str, Option<bool>)>>,
     changed: Condvar,
 }
 
-#[derive(Default)]
-struct BoardState {
-    /// `(experiment, call)`: calls whose cells are all announced.
-    announced: HashSet<(&'static str, usize)>,
-    /// Experiments whose run has ended.
-    ended: HashSet<&'static str>,
-    /// Announced cells: `Some(true)` stored (its file can be read), `Some(false)`
-    /// failed, `None` being computed.
-    cells: HashMap<CellKey, Option<bool>>,
+/// What [`Board::claim`] found.
+enum Claimed {
+    /// This experiment computes the cell.
+    Mine,
+    /// Another experiment computes it: wait for it.
+    Theirs,
 }
 
 impl Board {
-    pub fn new(experiments: &[Experiment]) -> Self {
-        Board {
-            names: experiments.iter().map(|e| e.name).collect(),
-            state: Mutex::new(BoardState::default()),
-            changed: Condvar::new(),
+    /// Claims `key` for `experiment` unless another holds it (being computed
+    /// or stored); a failed claim is taken over.
+    fn claim(&self, key: &str, experiment: &'static str) -> Claimed {
+        let Ok(mut s) = self.state.lock() else {
+            return Claimed::Mine;
+        };
+        match s.get(key) {
+            Some((owner, None | Some(true))) if *owner != experiment => Claimed::Theirs,
+            _ => {
+                s.insert(key.to_string(), (experiment, None));
+                Claimed::Mine
+            }
         }
     }
 
-    fn update(&self, f: impl FnOnce(&mut BoardState)) {
+    fn settle(&self, key: &str, experiment: &'static str, stored: bool) {
         if let Ok(mut s) = self.state.lock() {
-            f(&mut s);
+            s.insert(key.to_string(), (experiment, Some(stored)));
         }
         self.changed.notify_all();
     }
 
-    /// The cells call `call` of `experiment` will have: `Some(true)` for those
-    /// already stored, `None` for those it computes.
-    fn announce(&self, experiment: &'static str, call: usize, cells: Vec<(String, u64, bool)>) {
-        self.update(|s| {
-            for (config, seed, stored) in cells {
-                s.cells
-                    .insert((experiment, call, config, seed), stored.then_some(true));
-            }
-            s.announced.insert((experiment, call));
-        });
-    }
-
-    fn settle(&self, key: CellKey, stored: bool) {
-        self.update(|s| {
-            s.cells.insert(key, Some(stored));
-        });
-    }
-
+    /// Marks every cell `experiment` still computes as failed (it has ended).
     fn end(&self, experiment: &'static str) {
-        self.update(|s| {
-            s.ended.insert(experiment);
-        });
+        if let Ok(mut s) = self.state.lock() {
+            for v in s.values_mut() {
+                if v.0 == experiment && v.1.is_none() {
+                    v.1 = Some(false);
+                }
+            }
+        }
+        self.changed.notify_all();
     }
 
-    /// Waits until cell `key` is stored (true) or will not be (false: it failed,
-    /// its experiment ended without it, or its call does not provide it).
-    fn wait_for(&self, key: &CellKey) -> bool {
+    /// Waits until `key` is settled: true when it is stored.
+    fn wait_for(&self, key: &str) -> bool {
         let Ok(mut s) = self.state.lock() else {
             return false;
         };
         loop {
-            match s.cells.get(key) {
-                Some(Some(stored)) => return *stored,
-                Some(None) if s.ended.contains(key.0) => return false,
-                Some(None) => {}
-                None if s.announced.contains(&(key.0, key.1)) || s.ended.contains(key.0) => {
-                    return false
-                }
-                None => {}
+            match s.get(key) {
+                Some((_, Some(stored))) => return *stored,
+                Some((_, None)) => {}
+                None => return false,
             }
             s = match self.changed.wait(s) {
                 Ok(s) => s,
@@ -292,46 +333,25 @@ pub struct RunCtx {
     numeric_path: NumericPath,
 }
 
-/// A file-name-safe form of a config string: ASCII letters, digits, `.` and `_`
-/// are kept, anything else becomes `_`, and when anything changed (or the name is
-/// long) a hash of the original keeps distinct configs apart.
-fn safe_name(config: &str) -> String {
-    let kept: String = config
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '.' || c == '_' {
-                c
-            } else {
-                '_'
-            }
-        })
-        .take(64)
-        .collect();
-    if kept == config {
-        kept
-    } else {
-        format!("{kept}~{:08x}", name_key(config) as u32)
-    }
-}
-
-/// The file stem of a cell: `c{call}-s{seed}` for `over_seeds`,
-/// `c{call}-{config}-s{seed}` for `over_grid`.
-fn cell_stem(call: usize, config: &str, seed: u64) -> String {
-    if config.is_empty() {
-        format!("c{call}-s{seed}")
-    } else {
-        format!("c{call}-{}-s{seed}", safe_name(config))
-    }
+/// One cell of a call: its label, seed, serialised config, stream and key.
+struct CellSpec {
+    label: String,
+    seed: u64,
+    config: Arc<Value>,
+    stream: Option<String>,
+    key: String,
 }
 
 /// How one cell of a call is obtained.
 enum Source {
-    /// Read back from its stored file.
+    /// Read back from this stored file.
     Stored,
     /// Computed here.
     Compute,
-    /// Taken from another experiment of the sweep.
-    Borrow(SameAs),
+    /// Computed by another experiment of the sweep: wait for it.
+    Wait,
+    /// Read from the pre-content-key layout (`migrate`).
+    Migrate,
     /// Left to another shard (or missing in a merge).
     Missing,
 }
@@ -343,147 +363,138 @@ impl RunCtx {
     }
 
     /// A per-cell scratch folder (created) for checkpoints of the cell
-    /// (`config`, `seed`) of the `over_*` call now running; `config` is `""` for
+    /// (`label`, `seed`) of the `over_*` call now running; `label` is `""` for
     /// `over_seeds`. It survives a kill, so an interrupted cell rerun by
     /// `--resume` finds what it saved there; it is removed once the cell is stored.
-    pub fn cell_dir(&self, config: &str, seed: u64) -> Result<PathBuf> {
-        let call = self.cells.calls.load(Ordering::SeqCst).saturating_sub(1);
-        let dir = self.cells.work.join(cell_stem(call, config, seed));
+    pub fn cell_dir(&self, label: &str, seed: u64) -> Result<PathBuf> {
+        let key = self
+            .cells
+            .current
+            .lock()
+            .ok()
+            .and_then(|m| m.get(&(label.to_string(), seed)).cloned())
+            .ok_or_else(|| {
+                SweepError::Sweep(format!(
+                    "{}: no cell `{label}`, seed {seed} in the call now running",
+                    self.name
+                ))
+            })?;
+        let dir = self.cells.work.join(key);
         std::fs::create_dir_all(&dir).map_err(SweepError::io(&dir))?;
         Ok(dir)
     }
 
-    /// Runs `f(seed, rng)` for every seed of the sweep (in parallel) and returns
-    /// the results in seed order. Seed `s` gets `seeded_rng(name, s)`.
-    pub fn over_seeds<T, F>(&self, f: F) -> Result<Vec<T>>
+    /// Runs `f(seed, rng)` for every seed of the sweep (in parallel) and
+    /// returns the results in seed order. `config` is everything the cells
+    /// depend on besides the seed; seed `s` gets `seeded_rng(NAME, s)`.
+    pub fn over_seeds<C, T, F>(&self, config: &C, f: F) -> Result<Vec<T>>
     where
+        C: Serialize,
         T: Serialize + DeserializeOwned + Send,
         F: Fn(u64, &mut ChaCha8Rng) -> Result<T> + Sync,
     {
         let seeds = self.seeds.clone();
-        self.over_seeds_in(&seeds, f)
+        self.over_seeds_in(&seeds, config, f)
     }
 
     /// [`RunCtx::over_seeds`] over `seeds` instead of the sweep's seeds (for
     /// instance `ctx.seeds.at_least(5)`).
-    pub fn over_seeds_in<T, F>(&self, seeds: &SeedSet, f: F) -> Result<Vec<T>>
+    pub fn over_seeds_in<C, T, F>(&self, seeds: &SeedSet, config: &C, f: F) -> Result<Vec<T>>
     where
+        C: Serialize,
         T: Serialize + DeserializeOwned + Send,
         F: Fn(u64, &mut ChaCha8Rng) -> Result<T> + Sync,
     {
-        self.seed_cells(seeds, None, f)
-    }
-
-    /// [`RunCtx::over_seeds_in`] with the cells' settings recorded as text, as
-    /// [`GridOptions::settings`] records a grid's: a stored cell computed under
-    /// other settings is stale and computed again.
-    pub fn over_seeds_with<T, F>(&self, seeds: &SeedSet, settings: &str, f: F) -> Result<Vec<T>>
-    where
-        T: Serialize + DeserializeOwned + Send,
-        F: Fn(u64, &mut ChaCha8Rng) -> Result<T> + Sync,
-    {
-        self.seed_cells(seeds, Some(settings), f)
-    }
-
-    fn seed_cells<T, F>(&self, seeds: &SeedSet, settings: Option<&str>, f: F) -> Result<Vec<T>>
-    where
-        T: Serialize + DeserializeOwned + Send,
-        F: Fn(u64, &mut ChaCha8Rng) -> Result<T> + Sync,
-    {
+        let config = Arc::new(self.serialise(config)?);
+        let specs = seeds
+            .iter()
+            .map(|seed| self.spec("", seed, config.clone(), Some(self.name.to_string())))
+            .collect();
         self.note_seeds(seeds);
-        let keys: Vec<(String, u64)> = seeds.iter().map(|s| (String::new(), s)).collect();
-        self.run_cells(
-            keys,
-            &[],
-            &|_| settings.map(str::to_string),
-            |_, seed| seeded_rng(self.name, seed),
-            |_, seed, rng| f(seed, rng),
-        )
+        self.run_cells(specs, |spec| {
+            let mut rng = seeded_rng(self.name, spec.seed);
+            f(spec.seed, &mut rng)
+        })
     }
 
-    /// Runs `f(config, seed, rng)` for every config and every seed of the sweep
-    /// (in parallel) and returns the results indexed `[config][seed]` (seeds in
-    /// the order of `ctx.seeds`). The cell's RNG is keyed by the experiment's name
-    /// and the config, its stream is the seed.
-    pub fn over_grid<T, F>(&self, configs: &[String], f: F) -> Result<Vec<Vec<T>>>
+    /// Runs `f(label, seed, rng)` for every `(label, config)` of `configs` and
+    /// every seed of the sweep (in parallel) and returns the results indexed
+    /// `[config][seed]`. The cell's RNG is keyed by `NAME/label`, its stream
+    /// is the seed; the key covers the stream, so these cells are this
+    /// experiment's own.
+    pub fn over_grid<C, T, F>(&self, configs: &[(String, C)], f: F) -> Result<Vec<Vec<T>>>
     where
+        C: Serialize,
         T: Serialize + DeserializeOwned + Send,
         F: Fn(&str, u64, &mut ChaCha8Rng) -> Result<T> + Sync,
     {
-        self.over_grid_with(configs, GridOptions::default(), f)
+        self.grid(configs, true, |spec| {
+            let stream = spec.stream.as_deref().unwrap_or(self.name);
+            let mut rng = seeded_rng(stream, spec.seed);
+            f(&spec.label, spec.seed, &mut rng)
+        })
     }
 
-    /// [`RunCtx::over_grid`] with [`GridOptions`]: the configs' settings, kept
-    /// with their cells, and the configs whose cells compute what cells of
-    /// another experiment compute (`same` pairs a config with the other's cell,
-    /// [`SameAs`]). When that experiment runs in the same sweep, those cells are
-    /// taken from it (stored under this experiment's name too) instead of being
-    /// computed twice; otherwise they are computed here as usual. The closure
-    /// must return for such a config exactly what the other's does, and when
-    /// both record settings they must be the same text, or the cell is
-    /// computed here.
-    pub fn over_grid_with<T, F>(
-        &self,
-        configs: &[String],
-        options: GridOptions<'_>,
-        f: F,
-    ) -> Result<Vec<Vec<T>>>
+    /// [`RunCtx::over_grid`] for cells that draw no randomness from the
+    /// engine: `f(label, seed)` depends on the config and the seed only (it
+    /// seeds its own RNGs from them). The key is the config's and the seed's,
+    /// so any experiment that asks for the same config gets the same cell,
+    /// computed once in a sweep that runs both.
+    pub fn over_shared_grid<C, T, F>(&self, configs: &[(String, C)], f: F) -> Result<Vec<Vec<T>>>
     where
+        C: Serialize,
         T: Serialize + DeserializeOwned + Send,
-        F: Fn(&str, u64, &mut ChaCha8Rng) -> Result<T> + Sync,
+        F: Fn(&str, u64) -> Result<T> + Sync,
     {
-        for (i, c) in configs.iter().enumerate() {
-            if c.is_empty() || configs[..i].contains(c) {
+        self.grid(configs, false, |spec| f(&spec.label, spec.seed))
+    }
+
+    fn grid<C, T, F>(&self, configs: &[(String, C)], streams: bool, f: F) -> Result<Vec<Vec<T>>>
+    where
+        C: Serialize,
+        T: Serialize + DeserializeOwned + Send,
+        F: Fn(&CellSpec) -> Result<T> + Sync,
+    {
+        for (i, (label, _)) in configs.iter().enumerate() {
+            if label.is_empty() || configs[..i].iter().any(|(l, _)| l == label) {
                 return Err(SweepError::Sweep(format!(
-                    "{}: over_grid needs distinct, non-empty config names (got `{c}`)",
+                    "{}: a grid needs distinct, non-empty labels (got `{label}`)",
                     self.name
-                )));
-            }
-        }
-        let order = &self.board.names;
-        if !options.settings.is_empty() && options.settings.len() != configs.len() {
-            return Err(SweepError::Sweep(format!(
-                "{}: {} settings for {} configs",
-                self.name,
-                options.settings.len(),
-                configs.len()
-            )));
-        }
-        // The other experiment must run earlier in the sweep, if it runs in
-        // it at all, so that no two experiments wait for each other.
-        let pos = |n: &str| order.iter().position(|&m| m == n);
-        for (c, s) in options.same {
-            let later = matches!((pos(s.experiment), pos(self.name)), (Some(a), Some(b)) if a >= b);
-            if !configs.iter().any(|x| x == c) || later {
-                return Err(SweepError::Sweep(format!(
-                    "{}: config `{c}` is declared the same as a cell of {}, which must be a \
-                     config of this call and an experiment that runs before this one",
-                    self.name, s.experiment
                 )));
             }
         }
         let seeds = self.seeds.clone();
         self.note_seeds(&seeds);
-        let keys: Vec<(String, u64)> = configs
-            .iter()
-            .flat_map(|c| seeds.iter().map(move |s| (c.clone(), s)))
-            .collect();
-        let settings_of = |config: &str| {
-            let i = configs.iter().position(|c| c == config)?;
-            options.settings.get(i).cloned()
-        };
-        let flat = self.run_cells(
-            keys,
-            options.same,
-            &settings_of,
-            |config, seed| seeded_rng(&format!("{}/{config}", self.name), seed),
-            f,
-        )?;
+        let mut specs = Vec::new();
+        for (label, config) in configs {
+            let config = Arc::new(self.serialise(config)?);
+            let stream = streams.then(|| format!("{}/{label}", self.name));
+            for seed in seeds.iter() {
+                specs.push(self.spec(label, seed, config.clone(), stream.clone()));
+            }
+        }
+        let flat = self.run_cells(specs, f)?;
         let mut it = flat.into_iter();
         Ok(configs
             .iter()
             .map(|_| it.by_ref().take(seeds.len()).collect())
             .collect())
+    }
+
+    fn serialise<C: Serialize>(&self, config: &C) -> Result<Value> {
+        serde_json::to_value(config).map_err(|e| {
+            SweepError::Sweep(format!("{}: cannot serialise a config: {e}", self.name))
+        })
+    }
+
+    fn spec(&self, label: &str, seed: u64, config: Arc<Value>, stream: Option<String>) -> CellSpec {
+        CellSpec {
+            key: cell_key(&config, seed, stream.as_deref()),
+            label: label.to_string(),
+            seed,
+            config,
+            stream,
+        }
     }
 
     fn note_seeds(&self, seeds: &SeedSet) {
@@ -492,76 +503,65 @@ impl RunCtx {
         }
     }
 
-    /// The file of cell (`config`, `seed`) of call `call`.
-    fn cell_path(&self, call: usize, config: &str, seed: u64) -> PathBuf {
-        self.cells
-            .dir
-            .join(format!("{}.json", cell_stem(call, config, seed)))
+    /// The stored file of cell `key`: the one of this run's numeric path, else
+    /// one of another path (the first in name order), else None.
+    fn find_stored(&self, key: &str, listing: &BTreeSet<String>) -> Option<PathBuf> {
+        let mine = cell_file_name(key, Some(&self.numeric_path));
+        if listing.contains(&mine) {
+            return Some(self.cells.dir.join(mine));
+        }
+        let prefix = format!("{key}-");
+        listing
+            .range(prefix.clone()..)
+            .take_while(|n| n.starts_with(&prefix))
+            .find(|n| n.ends_with(".json"))
+            .map(|n| self.cells.dir.join(n))
     }
 
-    /// Loads the stored cells among `keys`, takes those declared the same as
-    /// another experiment's from it when it runs in this sweep, computes this
-    /// run's share of the others in parallel, and returns every value in the order
-    /// of `keys`, or [`SweepError::CellsMissing`] when some are neither stored nor
-    /// computed here.
-    fn run_cells<T, R, F>(
-        &self,
-        keys: Vec<(String, u64)>,
-        same: &[(&str, SameAs)],
-        settings_of: &(dyn Fn(&str) -> Option<String> + Sync),
-        rng_of: R,
-        f: F,
-    ) -> Result<Vec<T>>
+    /// The names of the files in `DIR/cells`.
+    fn listing(&self) -> Result<BTreeSet<String>> {
+        let dir = &self.cells.dir;
+        let mut names = BTreeSet::new();
+        for e in std::fs::read_dir(dir).map_err(SweepError::io(dir))? {
+            let e = e.map_err(SweepError::io(dir))?;
+            names.insert(e.file_name().to_string_lossy().to_string());
+        }
+        Ok(names)
+    }
+
+    /// Loads the stored cells among `specs`, waits for those another
+    /// experiment of the sweep computes, computes this run's share of the
+    /// others in parallel, and returns every value in the order of `specs`, or
+    /// [`SweepError::CellsMissing`] when some are neither stored nor computed here.
+    fn run_cells<T, F>(&self, specs: Vec<CellSpec>, f: F) -> Result<Vec<T>>
     where
         T: Serialize + DeserializeOwned + Send,
-        R: Fn(&str, u64) -> ChaCha8Rng + Sync,
-        F: Fn(&str, u64, &mut ChaCha8Rng) -> Result<T> + Sync,
+        F: Fn(&CellSpec) -> Result<T> + Sync,
     {
         let cells = &self.cells;
         let call = cells.calls.fetch_add(1, Ordering::SeqCst);
+        for (i, s) in specs.iter().enumerate() {
+            if let Some(other) = specs[..i].iter().find(|o| o.key == s.key) {
+                return Err(SweepError::Sweep(format!(
+                    "{}: cells `{}` and `{}` (seed {}) have the same config: the same cell twice",
+                    self.name, other.label, s.label, s.seed
+                )));
+            }
+        }
+        self.note_index(&specs)?;
         // Waiting for another experiment's cell is done on this experiment's own
         // thread, never on a pool thread, whose work the other may need.
         let may_wait = rayon::current_thread_index().is_none();
-        let mut slots: Vec<Option<T>> = Vec::with_capacity(keys.len());
-        let mut sources = Vec::with_capacity(keys.len());
-        let (mut unrecorded, mut recorded, mut other_paths) = (0, 0, 0);
-        for (i, (config, seed)) in keys.iter().enumerate() {
-            let stem = cell_stem(call, config, *seed);
-            let path = self.cell_path(call, config, *seed);
-            if path.exists() {
-                let bytes = std::fs::read(&path).map_err(SweepError::io(&path))?;
-                let settings = settings_of(config);
-                let settings = settings.as_deref();
-                match self.decode(&path, &bytes, (self.name, call, config, *seed)) {
-                    Ok((stored, _, _)) if settings_differ(settings, stored.as_deref()) => {
-                        let aside = move_aside_as(&path, "stale")?;
-                        eprintln!(
-                            "warning: {}: computed with other settings than `{config}` has now; moved it to {}; {}",
-                            path.display(),
-                            aside.display(),
-                            if cells.policy.computes(self.name, call, i) {
-                                "the cell is computed again"
-                            } else {
-                                "the cell is not done"
-                            }
-                        );
-                    }
-                    Ok((stored, numeric_path, v)) => {
-                        let v = match (settings, stored) {
-                            (Some(s), None) if cells.record_settings => {
-                                recorded += 1;
-                                self.store(call, config, *seed, Some(s), numeric_path.clone(), v)?
-                            }
-                            (Some(_), None) => {
-                                unrecorded += 1;
-                                v
-                            }
-                            _ => v,
-                        };
-                        if numeric_path
-                            .as_ref()
-                            .is_some_and(|p| *p != self.numeric_path)
-                        {
+        let listing = self.listing()?;
+        let mut slots: Vec<Option<T>> = Vec::with_capacity(specs.len());
+        let mut sources = Vec::with_capacity(specs.len());
+        let mut other_paths = 0;
+        for spec in &specs {
+            let stored = self.find_stored(&spec.key, &listing);
+            if let Some(path) = stored {
+                match self.load::<T>(&path, spec) {
+                    Ok((numeric_path, v)) => {
+                        if numeric_path.as_ref() != Some(&self.numeric_path) {
                             other_paths += 1;
                         }
                         self.count_path(numeric_path);
@@ -569,7 +569,7 @@ impl RunCtx {
                         sources.push(Source::Stored);
                         cells.reused.fetch_add(1, Ordering::SeqCst);
                         // A scratch folder left by a kill between storing and cleaning.
-                        let _ = std::fs::remove_dir_all(cells.work.join(&stem));
+                        let _ = std::fs::remove_dir_all(cells.work.join(&spec.key));
                         continue;
                     }
                     Err(e) => {
@@ -577,7 +577,7 @@ impl RunCtx {
                         eprintln!(
                             "warning: {e}; moved it to {}; {}",
                             aside.display(),
-                            if cells.policy.computes(self.name, call, i) {
+                            if cells.policy.computes(&spec.key) {
                                 "the cell is computed again"
                             } else {
                                 "the cell is not done"
@@ -587,62 +587,40 @@ impl RunCtx {
                 }
             }
             slots.push(None);
-            let borrow = same
-                .iter()
-                .find(|(c, _)| c == config)
-                .map(|(_, s)| *s)
-                .filter(|s| may_wait && self.board.names.contains(&s.experiment));
-            sources.push(match (cells.policy.computes(self.name, call, i), borrow) {
-                (false, _) => Source::Missing,
-                (true, Some(s)) => Source::Borrow(s),
-                (true, None) => Source::Compute,
+            sources.push(if cells.policy == Policy::Migrate {
+                Source::Migrate
+            } else if !cells.policy.computes(&spec.key) {
+                Source::Missing
+            } else if !may_wait {
+                Source::Compute
+            } else {
+                match self.board.claim(&spec.key, self.name) {
+                    Claimed::Mine => Source::Compute,
+                    Claimed::Theirs => Source::Wait,
+                }
             });
-        }
-        if unrecorded > 0 {
-            eprintln!(
-                "warning: {}: {unrecorded} stored cells of call {call} were written before cells kept their settings; they are reused as they are",
-                self.name
-            );
         }
         if other_paths > 0 {
             eprintln!(
-                "warning: {}: {other_paths} stored cells of call {call} were computed on other numeric paths than this run's ({}); a cell computed here may differ from them in its last bits",
+                "warning: {}: {other_paths} stored cells of its call {call} were computed on other numeric paths than this run's ({}) or did not record theirs; a cell computed here may differ from them in its last bits",
                 self.name, self.numeric_path
             );
         }
-        if recorded > 0 {
-            eprintln!(
-                "{}: today's settings written into {recorded} stored cells of call {call} that had none (--record-settings)",
-                self.name
-            );
+        if let Ok(mut m) = cells.current.lock() {
+            *m = specs
+                .iter()
+                .map(|s| ((s.label.clone(), s.seed), s.key.clone()))
+                .collect();
         }
-        self.board.announce(
-            self.name,
-            call,
-            keys.iter()
-                .zip(&sources)
-                .filter(|(_, s)| matches!(s, Source::Stored | Source::Compute))
-                .map(|((c, seed), s)| (c.clone(), *seed, matches!(s, Source::Stored)))
-                .collect(),
-        );
         self.progress_message();
         let compute = |i: usize| -> Result<T> {
-            let (config, seed) = &keys[i];
+            let spec = &specs[i];
             let start = Instant::now();
-            let mut rng = rng_of(config, *seed);
-            let value = f(config, *seed, &mut rng)?;
-            let stem = cell_stem(call, config, *seed);
+            let value = f(spec)?;
             let here = Some(self.numeric_path.clone());
-            let stored = self.store(
-                call,
-                config,
-                *seed,
-                settings_of(config).as_deref(),
-                here.clone(),
-                value,
-            )?;
+            let stored = self.store(spec, here.clone(), value)?;
             self.count_path(here);
-            let work = cells.work.join(&stem);
+            let work = cells.work.join(&spec.key);
             if work.exists() {
                 std::fs::remove_dir_all(&work).map_err(SweepError::io(&work))?;
             }
@@ -651,44 +629,76 @@ impl RunCtx {
                 let seconds = start.elapsed().as_secs_f64();
                 // Under the lock, so that cells finishing together do not
                 // overwrite each other's entries.
-                record_cell_seconds(&cells.dir, &stem, seconds)?;
-                s.insert(stem, seconds);
+                record_cell_seconds(&self.out, &spec.key, seconds)?;
+                s.insert(spec.key.clone(), seconds);
             }
             self.progress_message();
             Ok(stored)
         };
-        let todo: Vec<usize> = (0..keys.len())
+        let todo: Vec<usize> = (0..specs.len())
             .filter(|&i| matches!(sources[i], Source::Compute))
             .collect();
         let results = in_order(&todo, |&i| {
             let r = compute(i);
-            let (config, seed) = &keys[i];
-            self.board
-                .settle((self.name, call, config.clone(), *seed), r.is_ok());
+            self.board.settle(&specs[i].key, self.name, r.is_ok());
             r
         });
         self.place(&mut slots, &todo, results)?;
-        // Cells of another experiment: wait for each, else compute it here.
+        // Cells another experiment computes: wait for each, else compute it here.
         let mut fallback = Vec::new();
         for (i, src) in sources.iter().enumerate() {
-            let Source::Borrow(s) = src else { continue };
-            let (config, seed) = &keys[i];
-            match self.borrow(call, config, *seed, settings_of(config).as_deref(), s)? {
-                Some(v) => {
-                    slots[i] = Some(v);
-                    cells.shared.fetch_add(1, Ordering::SeqCst);
-                    self.progress_message();
+            match src {
+                Source::Wait if self.board.wait_for(&specs[i].key) => {
+                    let path = self
+                        .cells
+                        .dir
+                        .join(cell_file_name(&specs[i].key, Some(&self.numeric_path)));
+                    match self.load::<T>(&path, &specs[i]) {
+                        Ok((numeric_path, v)) => {
+                            self.count_path(numeric_path);
+                            slots[i] = Some(v);
+                            cells.shared.fetch_add(1, Ordering::SeqCst);
+                            self.progress_message();
+                        }
+                        Err(_) => fallback.push(i),
+                    }
                 }
-                None => fallback.push(i),
+                Source::Wait => fallback.push(i),
+                Source::Migrate => {
+                    let (stem, numeric_path, v) = crate::migrate::old_cell::<T>(
+                        &self.out,
+                        self.name,
+                        self.profile,
+                        call,
+                        &specs[i].label,
+                        specs[i].seed,
+                    )?;
+                    let stored = self.store(&specs[i], numeric_path.clone(), v)?;
+                    self.count_path(numeric_path);
+                    slots[i] = Some(stored);
+                    cells.reused.fetch_add(1, Ordering::SeqCst);
+                    if let Ok(mut m) = cells.migrated.lock() {
+                        m.push((stem, specs[i].key.clone()));
+                    }
+                }
+                _ => {}
             }
         }
         let results = in_order(&fallback, |&i| compute(i));
         self.place(&mut slots, &fallback, results)?;
-        let missing: Vec<String> = keys
+        let missing: Vec<String> = specs
             .iter()
             .zip(&sources)
             .filter(|(_, s)| matches!(s, Source::Missing))
-            .map(|((c, seed), _)| format!("{}/cells/{}.json", self.name, cell_stem(call, c, *seed)))
+            .map(|(spec, _)| {
+                format!(
+                    "{CELLS_DIR}/{} ({} `{}`, seed {})",
+                    cell_file_name(&spec.key, Some(&self.numeric_path)),
+                    self.name,
+                    spec.label,
+                    spec.seed
+                )
+            })
             .collect();
         if !missing.is_empty() {
             let n = missing.len();
@@ -704,6 +714,22 @@ impl RunCtx {
             .into_iter()
             .collect::<Option<Vec<T>>>()
             .ok_or_else(|| SweepError::Sweep(format!("{}: a cell has no value", self.name)))
+    }
+
+    /// Adds a call's cells to the experiment's `cells.json`.
+    fn note_index(&self, specs: &[CellSpec]) -> Result<()> {
+        let Ok(mut index) = self.cells.index.lock() else {
+            return Ok(());
+        };
+        index.extend(specs.iter().map(|s| IndexEntry {
+            label: s.label.clone(),
+            seed: s.seed,
+            key: s.key.clone(),
+        }));
+        write_atomic(
+            &self.cells.index_path,
+            serde_json::to_string_pretty(&*index)?.as_bytes(),
+        )
     }
 
     /// Puts the results of [`in_order`] over the cell indices `list` into
@@ -722,112 +748,63 @@ impl RunCtx {
         Ok(())
     }
 
-    /// Writes a computed value as cell (`config`, `seed`) of call `call` and
-    /// returns it as read back (the value aggregated is the one read back, as on
-    /// resume).
+    /// Writes a value as cell `spec` computed on `numeric_path` and returns it
+    /// as read back (the value aggregated is the one read back, as on resume).
     fn store<T: Serialize + DeserializeOwned>(
         &self,
-        call: usize,
-        config: &str,
-        seed: u64,
-        settings: Option<&str>,
+        spec: &CellSpec,
         numeric_path: Option<NumericPath>,
         value: T,
     ) -> Result<T> {
-        let path = self.cell_path(call, config, seed);
+        let path = self
+            .cells
+            .dir
+            .join(cell_file_name(&spec.key, numeric_path.as_ref()));
         let file = CellFile {
-            experiment: self.name.to_string(),
-            profile: self.profile,
-            call,
-            config: config.to_string(),
-            seed,
-            settings: settings.map(str::to_string),
-            numeric_path,
+            key: &spec.key,
+            config: &spec.config,
+            seed: spec.seed,
+            stream: spec.stream.as_deref(),
+            numeric_path: numeric_path.as_ref(),
             value,
         };
         let bytes = serde_json::to_vec_pretty(&file)?;
-        let (_, _, stored) = self.decode(&path, &bytes, (self.name, call, config, seed))?;
+        let (_, stored) = self.decode(&path, &bytes, spec)?;
         write_atomic(&path, &bytes)?;
         Ok(stored)
     }
 
-    /// Cell (`config`, `seed`) of call `call` taken from the experiment of `s`
-    /// once it is stored there, or None when that experiment will not store it
-    /// in this run, it cannot be read back, or both record settings and they
-    /// differ.
-    fn borrow<T: Serialize + DeserializeOwned>(
+    fn load<T: DeserializeOwned>(
         &self,
-        call: usize,
-        config: &str,
-        seed: u64,
-        settings: Option<&str>,
-        s: &SameAs,
-    ) -> Result<Option<T>> {
-        let key: CellKey = (s.experiment, s.call, s.config.to_string(), seed);
-        if !self.board.wait_for(&key) {
-            return Ok(None);
-        }
-        let path = self
-            .out
-            .join(s.experiment)
-            .join("cells")
-            .join(format!("{}.json", cell_stem(s.call, s.config, seed)));
-        let Ok(bytes) = std::fs::read(&path) else {
-            return Ok(None);
-        };
-        let Ok((theirs, numeric_path, value)) =
-            self.decode::<T>(&path, &bytes, (s.experiment, s.call, s.config, seed))
-        else {
-            return Ok(None);
-        };
-        if settings_differ(settings, theirs.as_deref()) {
-            eprintln!(
-                "warning: {}: `{config}` is declared the same as {}'s `{}`, but their settings differ; computing it here",
-                self.name, s.experiment, s.config
-            );
-            return Ok(None);
-        }
-        self.count_path(numeric_path.clone());
-        Ok(Some(self.store(
-            call,
-            config,
-            seed,
-            settings,
-            numeric_path,
-            value,
-        )?))
+        path: &Path,
+        spec: &CellSpec,
+    ) -> Result<(Option<NumericPath>, T)> {
+        let bytes = std::fs::read(path).map_err(SweepError::io(path))?;
+        self.decode(path, &bytes, spec)
     }
 
-    /// Parses a stored cell and checks that it is cell `(experiment, call,
-    /// config, seed)` of this profile; returns its settings, numeric path and
-    /// value.
+    /// Parses a stored cell and checks that it is cell `spec`; returns its
+    /// numeric path and value.
     fn decode<T: DeserializeOwned>(
         &self,
         path: &Path,
         bytes: &[u8],
-        (experiment, call, config, seed): (&str, usize, &str, u64),
-    ) -> Result<(Option<String>, Option<NumericPath>, T)> {
-        let cell: CellFile<T> = crate::cell_json::from_slice(bytes).map_err(|e| {
+        spec: &CellSpec,
+    ) -> Result<(Option<NumericPath>, T)> {
+        let cell: StoredCell<T> = crate::cell_json::from_slice(bytes).map_err(|e| {
             SweepError::Sweep(format!("{}: cannot read the cell ({e})", path.display()))
         })?;
-        if cell.experiment != experiment
-            || cell.profile != self.profile
-            || cell.call != call
-            || cell.config != config
-            || cell.seed != seed
-        {
+        if cell.key != spec.key || cell.seed != spec.seed {
             return Err(SweepError::Sweep(format!(
-                "{}: holds cell {}/{}/call {}/`{}`/seed {}, not {experiment}/{}/call {call}/`{config}`/seed {seed}",
+                "{}: holds cell {} (seed {}), not {} (seed {})",
                 path.display(),
-                cell.experiment,
-                cell.profile.name(),
-                cell.call,
-                cell.config,
+                cell.key,
                 cell.seed,
-                self.profile.name(),
+                spec.key,
+                spec.seed
             )));
         }
-        Ok((cell.settings, cell.numeric_path, cell.value))
+        Ok((cell.numeric_path, cell.value))
     }
 
     fn count_path(&self, path: Option<NumericPath>) {
@@ -837,8 +814,7 @@ impl RunCtx {
     }
 
     fn progress_message(&self) {
-        let c = &self.cells;
-        self.progress.set_message(counts_text(c));
+        self.progress.set_message(counts_text(&self.cells));
     }
 }
 
@@ -854,14 +830,6 @@ fn counts_text(c: &Cells) -> String {
         s.push_str(&format!(", {shared} shared"));
     }
     s
-}
-
-/// Whether a stored cell's settings (`stored`) say it was computed under
-/// other settings than the experiment gives now (`ours`). Either side
-/// recording none (an experiment that gives none, a cell stored before
-/// settings were kept) is not a difference.
-fn settings_differ(ours: Option<&str>, stored: Option<&str>) -> bool {
-    matches!((ours, stored), (Some(a), Some(b)) if a != b)
 }
 
 /// `f` of every item on the rayon pool, begun in the items' order: each of
@@ -910,9 +878,6 @@ pub struct Sweep {
     pub seeds: SeedSet,
     pub out: PathBuf,
     pub policy: Policy,
-    /// Write the settings experiments record now into stored cells that were
-    /// written before cells kept settings (`reproduce --record-settings`).
-    pub record_settings: bool,
     /// The report's provenance lines.
     pub provenance: report::Provenance,
 }
@@ -936,8 +901,13 @@ enum Ran {
 /// finished experiments (empty for a shard).
 pub fn run(sweep: &Sweep) -> Result<Vec<Finished>> {
     let out = &sweep.out;
-    std::fs::create_dir_all(out).map_err(SweepError::io(out))?;
-    remove_temp_files(out)?;
+    // The shared store's leftovers of a killed run are removed here, before
+    // any experiment writes into it.
+    let cells_dir = out.join(CELLS_DIR);
+    for d in [out, &cells_dir] {
+        std::fs::create_dir_all(d).map_err(SweepError::io(d))?;
+        remove_temp_files(d)?;
+    }
     let style = ProgressStyle::with_template(
         "{prefix:>24} [{bar:30}] {pos}/{len} {elapsed_precise} eta {eta} {msg}",
     )
@@ -955,12 +925,13 @@ pub fn run(sweep: &Sweep) -> Result<Vec<Finished>> {
             Policy::All => "every cell not stored yet".to_string(),
             Policy::Shard(s) => format!("shard {s} of the cells not stored yet"),
             Policy::LoadOnly => "stored cells only".to_string(),
+            Policy::Migrate => "cells moved from the old layout".to_string(),
         },
         rayon::current_num_threads(),
         out.display()
     );
     let shard_mode = matches!(sweep.policy, Policy::Shard(_));
-    let board = Arc::new(Board::new(&sweep.experiments));
+    let board = Arc::new(Board::default());
     let one = |i: usize, e: &Experiment| -> Report {
         let progress = multi.add(
             ProgressBar::new(1)
@@ -1048,6 +1019,8 @@ pub fn run(sweep: &Sweep) -> Result<Vec<Finished>> {
         &out.join("timing.json"),
         serde_json::to_string_pretty(&timing)?.as_bytes(),
     )?;
+    // Every cell's scratch folder is removed once the cell is stored.
+    let _ = std::fs::remove_dir(out.join(WORK_DIR));
     if let Some(err) = first_err {
         return Err(err);
     }
@@ -1081,10 +1054,10 @@ fn run_one(
     let _ended = Ended(&board, e.name);
     let base = sweep.out.join(e.name);
     let cells = Cells {
-        dir: base.join("cells"),
-        work: base.join("work"),
+        dir: sweep.out.join(CELLS_DIR),
+        work: sweep.out.join(WORK_DIR),
+        index_path: base.join(INDEX_FILE),
         policy: sweep.policy,
-        record_settings: sweep.record_settings,
         calls: AtomicUsize::new(0),
         computed: AtomicUsize::new(0),
         reused: AtomicUsize::new(0),
@@ -1093,6 +1066,9 @@ fn run_one(
         seconds: Mutex::new(BTreeMap::new()),
         seeds_used: Mutex::new(BTreeSet::new()),
         paths: Mutex::new(BTreeMap::new()),
+        index: Mutex::new(Vec::new()),
+        migrated: Mutex::new(Vec::new()),
+        current: Mutex::new(HashMap::new()),
     };
     let dir = if shard {
         sweep.out.join(".shard-scratch").join(e.name)
@@ -1111,7 +1087,7 @@ fn run_one(
         numeric_path: NumericPath::here(),
     };
     let ran = (|| -> Result<Ran> {
-        for d in [&dir, &ctx.cells.dir] {
+        for d in [&dir, &base] {
             std::fs::create_dir_all(d).map_err(SweepError::io(d))?;
             remove_temp_files(d)?;
         }
@@ -1123,9 +1099,14 @@ fn run_one(
         if shard {
             return Ok(Ran::Partial);
         }
-        let work = &ctx.cells.work;
-        if work.exists() {
-            std::fs::remove_dir_all(work).map_err(SweepError::io(work))?;
+        if sweep.policy == Policy::Migrate {
+            let stems = ctx
+                .cells
+                .migrated
+                .lock()
+                .map(|m| m.clone())
+                .unwrap_or_default();
+            crate::migrate::finish(&sweep.out, e.name, &stems)?;
         }
         let finished = Finished {
             name: e.name,
@@ -1183,13 +1164,14 @@ mod tests {
     }
 
     #[test]
-    fn shards_split_every_call_evenly() {
+    fn every_cell_lands_on_one_shard_and_shards_share_the_load() {
         for count in 1..5 {
             let mut per = vec![0usize; count];
-            for i in 0..12 {
-                per[shard_of("svgd-mvn", 1, i, count)] += 1;
+            for seed in 0..400 {
+                per[shard_of(&cell_key(&serde_json::json!({"n": 1}), seed, None), count)] += 1;
             }
-            assert!(per.iter().all(|&p| p == 12 / count || p == 12 / count + 1));
+            // 400 keys hashed into `count` shards: each gets a fair share.
+            assert!(per.iter().all(|&p| p > 400 / count / 2), "{per:?}");
         }
     }
 
@@ -1228,14 +1210,64 @@ mod tests {
     }
 
     #[test]
-    fn cell_names_are_safe_and_distinct() {
-        assert_eq!(cell_stem(0, "", 3), "c0-s3");
-        assert_eq!(cell_stem(1, "alpha_0.5", 2), "c1-alpha_0.5-s2");
-        let a = cell_stem(0, "a b", 0);
-        let b = cell_stem(0, "a/b", 0);
-        assert_ne!(a, b);
-        assert!(a
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || "._~-".contains(c)));
+    fn cell_keys_are_the_content_and_only_the_content() {
+        use serde_json::json;
+        let a = json!({"steps": 10, "lr": 0.5, "task": {"env": "X", "horizon": 500}});
+        // The same content in another key order is the same cell.
+        let b: Value = serde_json::from_str(
+            r#"{"task": {"horizon": 500, "env": "X"}, "lr": 0.5, "steps": 10}"#,
+        )
+        .unwrap();
+        assert_eq!(cell_key(&a, 3, None), cell_key(&b, 3, None));
+        let key = cell_key(&a, 3, None);
+        assert_eq!(key.len(), 32);
+        assert!(key.chars().all(|c| c.is_ascii_hexdigit()));
+        // Anything else is another cell: a setting, the seed, the stream.
+        assert_ne!(
+            key,
+            cell_key(
+                &json!({"steps": 11, "lr": 0.5, "task": {"env": "X", "horizon": 500}}),
+                3,
+                None
+            )
+        );
+        assert_ne!(
+            key,
+            cell_key(
+                &json!({"steps": 10, "lr": 0.25, "task": {"env": "X", "horizon": 500}}),
+                3,
+                None
+            )
+        );
+        assert_ne!(key, cell_key(&a, 4, None));
+        assert_ne!(key, cell_key(&a, 3, Some("exp/a")));
+        assert_ne!(
+            cell_key(&a, 3, Some("exp/a")),
+            cell_key(&a, 3, Some("exp/b"))
+        );
+        // The file name adds the numeric path, so a cell computed on another
+        // path is another file.
+        let here = NumericPath {
+            tanh: "fma".into(),
+            gemm: "avx2".into(),
+            tiled: "avx2".into(),
+        };
+        let other = NumericPath {
+            tanh: "sse2".into(),
+            ..here.clone()
+        };
+        assert_ne!(
+            cell_file_name(&key, Some(&here)),
+            cell_file_name(&key, Some(&other))
+        );
+        assert_eq!(cell_file_name(&key, None), format!("{key}-unrecorded.json"));
+    }
+
+    #[test]
+    fn canonical_json_sorts_keys_at_every_depth() {
+        let v: Value = serde_json::from_str(r#"{"b": [1, {"z": 1, "a": 2}], "a": "x"}"#).unwrap();
+        let mut s = String::new();
+        canonical_json(&v, &mut s);
+        assert_eq!(s, r#"{"a":"x","b":[1,{"a":2,"z":1}]}"#);
     }
 }

@@ -47,7 +47,11 @@ fn bayeslr(ctx: &RunCtx) -> Result<Outcome> {
         .set_length((ctx.seeds.len() * 2 * iterations) as u64);
     let data = Dataset::wine_quality_binary();
     let mut table = Table::new(&["seed", "test_accuracy", "map_accuracy"]);
-    let per_seed = ctx.over_seeds(|_seed, rng| {
+    let config = serde_json::json!({
+        "data": "red wine quality, binary", "particles": particles, "minibatch": batch,
+        "step": step, "iterations": iterations,
+    });
+    let per_seed = ctx.over_seeds(&config, |_seed, rng| {
         let (train, test) = data.split(0.2, rng)?;
         let st = Standardizer::fit(&train);
         let (train, test) = (
@@ -143,7 +147,11 @@ fn bnn(ctx: &RunCtx) -> Result<Outcome> {
     let data = Dataset::wine_quality();
     let mut table = Table::new(&["split", "rmse", "test_ll"]);
     // Split `s` is seed `s`'s cell.
-    let results = ctx.over_seeds_in(&splits, |_split, rng| {
+    let config = serde_json::json!({
+        "data": "red wine quality", "particles": particles, "hidden": hidden,
+        "minibatch": batch, "step": step, "iterations": iterations,
+    });
+    let results = ctx.over_seeds_in(&splits, &config, |_split, rng| {
         let (train_all, test) = data.split(0.1, rng)?;
         let st = Standardizer::fit(&train_all);
         let train_all = st.apply(&train_all, true);

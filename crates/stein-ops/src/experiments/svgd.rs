@@ -103,7 +103,11 @@ fn mvn(ctx: &RunCtx) -> Result<Outcome> {
         ((m[0] - mean[0]).powi(2) + (m[1] - mean[1]).powi(2)).sqrt()
     };
     // Per seed: (mean error, covariance error, metrics.csv rows).
-    let per_seed = ctx.over_seeds(|seed, rng| {
+    let config = serde_json::json!({
+        "target": "the authors' 2-D Gaussian (precision A)",
+        "particles": n, "iterations": iterations, "step": step, "record_every": every,
+    });
+    let per_seed = ctx.over_seeds(&config, |seed, rng| {
         let x0 = normal(rng, &[n, 2], 0.0, 1.0, DType::F64, &Device::Cpu)?;
         let mut svgd = authors_svgd(step)?;
         let mut trace: Vec<Vec<f64>> = Vec::new();
@@ -210,7 +214,11 @@ fn gmm1d(ctx: &RunCtx) -> Result<Outcome> {
     let mut table = Table::new(&["seed", "iteration", "mean", "var", "frac_pos", "ksd"]);
     // Per seed: (final moments, KSD, exact-sample KSD, IMQ KSDs, metrics.csv rows,
     // the particles at each snapshot; the plot shows the first seed's).
-    let per_seed = ctx.over_seeds(|seed, rng| {
+    let config = serde_json::json!({
+        "target": "1/3 N(-2, 1) + 2/3 N(2, 1)", "init": "N(-10, 1)",
+        "particles": n, "iterations": iterations, "step": step,
+    });
+    let per_seed = ctx.over_seeds(&config, |seed, rng| {
         let x0 = normal(rng, &[n, 1], -10.0, 1.0, DType::F64, &Device::Cpu)?;
         let mut svgd = authors_svgd(step)?;
         let mut trace: Vec<Vec<f64>> = Vec::new();
@@ -514,7 +522,12 @@ fn amortized_2d(ctx: &RunCtx) -> Result<Outcome> {
         };
     // Per seed: (KSD, mode shares, exact-sample KSD, initial KSD, metrics.csv
     // rows, the final samples; the plot shows the first seed's).
-    let per_seed = ctx.over_seeds(|seed, rng| {
+    let config = serde_json::json!({
+        "target": {"modes": modes, "radius": radius, "std": std},
+        "steps": steps, "batch": batch, "lr": lr, "hidden": hidden, "skip": skip,
+        "out_gain": out_gain, "eval_samples": eval_n, "eval_every": eval_every,
+    });
+    let per_seed = ctx.over_seeds(&config, |seed, rng| {
         let mut trace: Vec<Vec<f64>> = Vec::new();
         let net = Mlp::new(&[2, hidden, hidden, 2], out_gain, skip, rng)?;
         let mut opt = candle_nn::AdamW::new(
