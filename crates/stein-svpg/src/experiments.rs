@@ -49,19 +49,41 @@ fn svpg_err(e: crate::SvpgError) -> SweepError {
     SweepError::Library(format!("stein-svpg: {e}"))
 }
 
-/// A task: its key in metric names, the registered env, its horizon.
-#[derive(Debug, Clone, Copy, Serialize)]
+/// A task: its key in metric names and the registered env.
+#[derive(Debug, Clone, Copy)]
 struct Task {
     key: &'static str,
     env: &'static str,
-    horizon: usize,
+}
+
+impl Task {
+    /// The env's time limit, from stein-envs' registry.
+    fn horizon(self) -> Result<usize> {
+        let spec = stein_envs::registry::spec(self.env)
+            .map_err(|e| SweepError::Library(format!("stein-envs: {e}")))?;
+        spec.max_episode_steps.ok_or_else(|| {
+            SweepError::Library(format!("{}: registered without a time limit", self.env))
+        })
+    }
+}
+
+/// A cell's config holds the task with its horizon.
+impl Serialize for Task {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        use serde::ser::{Error, SerializeStruct};
+        let horizon = self.horizon().map_err(S::Error::custom)?;
+        let mut t = s.serialize_struct("Task", 3)?;
+        t.serialize_field("key", self.key)?;
+        t.serialize_field("env", self.env)?;
+        t.serialize_field("horizon", &horizon)?;
+        t.end()
+    }
 }
 
 /// The swing-up on stein-envs' reduced model (the quick profile).
 const SWINGUP: Task = Task {
     key: "swingup",
     env: "RllabCartpoleSwingup-v0",
-    horizon: 500,
 };
 /// The swing-up stepped by Box2D's own solver, rllab's reset included (the
 /// paper profile). Box2D's velocity-level joint solver loses the pole's energy
@@ -71,7 +93,6 @@ const SWINGUP: Task = Task {
 const SWINGUP_BOX2D: Task = Task {
     key: "swingup",
     env: "RllabCartpoleSwingupBox2d-v0",
-    horizon: 500,
 };
 
 /// A task's name for plot titles.
@@ -92,17 +113,14 @@ fn swingup(profile: stein_sweep::Profile) -> Task {
 const DPEND: Task = Task {
     key: "dpend",
     env: "RllabDoublePendulum-v0",
-    horizon: 500,
 };
 const BALANCE: Task = Task {
     key: "balance",
     env: "RllabCartpole-v0",
-    horizon: 500,
 };
 const MOUNTAIN_CAR: Task = Task {
     key: "mountaincar",
     env: "RllabMountainCar-v0",
-    horizon: 500,
 };
 
 /// How large a run is.
@@ -750,10 +768,10 @@ fn stated(ctx: &RunCtx) -> Result<Outcome> {
          baseline, grad J at the trajectory return's scale, orthogonal initialisation with the actor's output gain \
          0.01, fresh {}-step episodes. The {} profile runs {} agents x {} samples per agent x {} iterations (paper: 16 x 10,000 x 1000) at \
          Adam {}.",
-        DPEND.horizon,
+        DPEND.horizon()?,
         ctx.profile.name(),
         scale.agents,
-        scale.envs_per_agent * DPEND.horizon,
+        scale.envs_per_agent * DPEND.horizon()?,
         scale.iterations,
         scale.policy_lr
     ));
@@ -829,8 +847,8 @@ fn table1(ctx: &RunCtx) -> Result<Outcome> {
          (`_curve_peak`) of its own runs of this code at 405.17 (SVPG) and 234.30 (Independent) on swing-up and \
          -341.07 and -910.60 on the double pendulum. svpg-stated runs the settings as the paper states them; docs/stein-svpg.md compares the two.",
         scale.policy_lr,
-        scale.envs_per_agent * DPEND.horizon,
-        scale.agents * scale.envs_per_agent * DPEND.horizon,
+        scale.envs_per_agent * DPEND.horizon()?,
+        scale.agents * scale.envs_per_agent * DPEND.horizon()?,
         scale.agents,
         scale.iterations
     ));
@@ -934,7 +952,7 @@ fn easy(ctx: &RunCtx) -> Result<Outcome> {
     // -54 (stein-envs' tests), so a mean above -100 needs the goal in nearly
     // every episode.
     let tasks = [
-        (BALANCE, 0.95 * 10.0 * BALANCE.horizon as f64),
+        (BALANCE, 0.95 * 10.0 * BALANCE.horizon()? as f64),
         (MOUNTAIN_CAR, -100.0),
     ];
     let methods = [Method::Independent, Method::Svpg];
@@ -1120,10 +1138,17 @@ mod tests {
 
     #[test]
     fn task_horizons_are_the_registrys_time_limits() {
+        // rllab's tasks run 500 steps (Duan et al. 2016's benchmark horizon).
         for t in [SWINGUP, SWINGUP_BOX2D, DPEND, BALANCE, MOUNTAIN_CAR] {
-            let limit = stein_envs::registry::spec(t.env).unwrap().max_episode_steps;
-            assert_eq!(Some(t.horizon), limit, "{}", t.env);
+            assert_eq!(t.horizon().unwrap(), 500, "{}", t.env);
         }
+        // A cell's config carries the horizon, as cells stored before the
+        // horizon came from the registry did.
+        let v = serde_json::to_value(DPEND).unwrap();
+        assert_eq!(
+            v,
+            serde_json::json!({"key": "dpend", "env": "RllabDoublePendulum-v0", "horizon": 500})
+        );
     }
 
     #[test]

@@ -17,6 +17,7 @@ mod cell_json;
 pub mod cli;
 pub mod error;
 pub mod experiment;
+mod hash;
 pub mod manifest;
 pub mod migrate;
 pub mod numeric;

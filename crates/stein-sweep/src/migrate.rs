@@ -52,7 +52,7 @@ fn safe_name(config: &str) -> String {
     if kept == config {
         kept
     } else {
-        format!("{kept}~{:08x}", crate::sweep::name_key(config) as u32)
+        format!("{kept}~{:08x}", crate::hash::name_key(config) as u32)
     }
 }
 

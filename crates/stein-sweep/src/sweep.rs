@@ -28,6 +28,8 @@
 
 use crate::error::{Result, SweepError};
 use crate::experiment::{Finished, Outcome, Profile};
+use crate::hash::fnv128;
+pub use crate::hash::name_key;
 use crate::numeric::{NumericPath, PathCounts};
 use crate::report;
 use crate::seeds::SeedSet;
@@ -145,15 +147,6 @@ fn canonical_json(value: &Value, out: &mut String) {
         }
         other => out.push_str(&other.to_string()),
     }
-}
-
-/// 128-bit FNV-1a.
-fn fnv128(bytes: &[u8]) -> u128 {
-    const OFFSET: u128 = 0x6c62_272e_07bb_0142_62b8_2175_6295_c58d;
-    const PRIME: u128 = 0x0000_0000_0100_0000_0000_0000_0000_013b;
-    bytes
-        .iter()
-        .fold(OFFSET, |h, &b| (h ^ b as u128).wrapping_mul(PRIME))
 }
 
 /// The file-name tag of a numeric path: 8 hex digits of its hash, or
@@ -855,13 +848,6 @@ fn in_order<I: Sync, R: Send>(items: &[I], f: impl Fn(&I) -> R + Sync) -> Vec<Op
         }
     });
     results.into_inner().unwrap_or_else(|e| e.into_inner())
-}
-
-/// FNV-1a of a name: the experiment's RNG key.
-pub fn name_key(name: &str) -> u64 {
-    name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
-    })
 }
 
 /// The RNG of seed `seed` of the experiment `name`.

@@ -5,8 +5,8 @@
 use crate::rng::{normal, randn};
 use crate::targets::{Gaussian, GaussianMixture};
 use crate::{ksd, AmortizedSvgd, Optimizer, Schedule, Score, Statistic, SvgdParams, SvgdSampler};
-use candle_core::{DType, Device, Tensor, Var};
-use candle_nn::{Module, Optimizer as _};
+use candle_core::{DType, Device, Tensor};
+use candle_nn::Optimizer as _;
 use rand::Rng;
 use stein_kernels::{Imq, Rbf};
 use stein_sweep::plot::{histogram_panels, scatter, HistPanel};
@@ -410,55 +410,38 @@ fn gmm1d(ctx: &RunCtx) -> Result<Outcome> {
 // ---------------------------------------------------------------------------
 // amortized-svgd-2d
 
-/// The sampler `x = skip * xi + MLP(xi)`: a ReLU MLP whose weights are Vars drawn
-/// from the caller's RNG (He uniform `U(+-sqrt(3 gain^2 / fan_in))`, gain `sqrt 2`
-/// before a ReLU and `out_gain` on the output layer; zero biases), plus a fixed
-/// linear skip of the noise. With a small `out_gain` the initial sampler is close
-/// to `N(0, skip^2 I)`.
-struct Mlp {
-    layers: Vec<candle_nn::Linear>,
-    vars: Vec<Var>,
+/// The sampler `x = skip * xi + MLP(xi)`: stein-nn's ReLU MLP (one network of
+/// its ensembles) plus a fixed linear skip of the noise. The weights start He
+/// uniform (`U(+-gain sqrt(3 / fan_in))`, gain `sqrt 2` before a ReLU and
+/// `out_gain` on the output layer), the biases at 0. With a small `out_gain`
+/// the initial sampler is close to `N(0, skip^2 I)`.
+struct Sampler {
+    net: stein_nn::Ensemble,
     skip: f64,
 }
 
-impl Mlp {
-    fn new(sizes: &[usize], out_gain: f64, skip: f64, rng: &mut impl Rng) -> Result<Self> {
-        let mut layers = Vec::new();
-        let mut vars = Vec::new();
-        let last = sizes.len().saturating_sub(2);
-        for (i, w) in sizes.windows(2).enumerate() {
-            let (fan_in, fan_out) = (w[0], w[1]);
-            let gain2 = if i < last { 2.0 } else { out_gain * out_gain };
-            let bound = (3.0 * gain2 / fan_in as f64).sqrt();
-            let draw: Vec<f32> = (0..fan_in * fan_out)
-                .map(|_| rng.random_range(-bound..bound) as f32)
-                .collect();
-            let weight =
-                Var::from_tensor(&Tensor::from_vec(draw, (fan_out, fan_in), &Device::Cpu)?)?;
-            let bias = Var::from_tensor(&Tensor::zeros(fan_out, DType::F32, &Device::Cpu)?)?;
-            layers.push(candle_nn::Linear::new(
-                weight.as_tensor().clone(),
-                Some(bias.as_tensor().clone()),
-            ));
-            vars.push(weight);
-            vars.push(bias);
-        }
-        Ok(Mlp { layers, vars, skip })
+impl Sampler {
+    fn new(hidden: usize, out_gain: f64, skip: f64, rng: &mut impl Rng) -> Result<Self> {
+        use stein_nn::{Activation, Init, MlpSpec};
+        let spec = MlpSpec::new(2, &[hidden, hidden], 2)
+            .activation(Activation::Relu)
+            .init(
+                Init::KaimingUniform { gain: 2f64.sqrt() },
+                Init::KaimingUniform { gain: out_gain },
+            );
+        let net = stein_nn::Ensemble::new(spec, 1, rng, &Device::Cpu)
+            .map_err(|e| SweepError::Library(format!("stein-nn: {e}")))?;
+        Ok(Sampler { net, skip })
     }
 
+    /// Samples `[B, 2]` from noise `xi` `[B, 2]`.
     fn forward(&self, xi: &Tensor) -> Result<Tensor> {
-        let mut h = xi.clone();
-        let last = self.layers.len() - 1;
-        for (i, l) in self.layers.iter().enumerate() {
-            h = l.forward(&h)?;
-            if i < last {
-                h = h.relu()?;
-            }
-        }
-        if self.skip != 0.0 {
-            h = (h + xi.affine(self.skip, 0.0)?)?;
-        }
-        Ok(h)
+        let h = self
+            .net
+            .forward_shared(xi)
+            .map_err(|e| SweepError::Library(format!("stein-nn: {e}")))?
+            .squeeze(0)?;
+        Ok((h + xi.affine(self.skip, 0.0)?)?)
     }
 }
 
@@ -512,26 +495,27 @@ fn amortized_2d(ctx: &RunCtx) -> Result<Outcome> {
         header,
         rows: Vec::new(),
     };
-    let evaluate =
-        |net: &Mlp, rng: &mut rand_chacha::ChaCha8Rng| -> Result<(f64, Vec<f64>, Vec<Vec<f64>>)> {
-            let xi = randn(rng, &[eval_n, 2], DType::F32, &Device::Cpu)?;
-            let x = net.forward(&xi)?.detach();
-            let k = ksd_u(&x, &target)?;
-            let p = rows(&x)?;
-            Ok((k, mode_shares(&p, &centres), p))
-        };
+    let evaluate = |net: &Sampler,
+                    rng: &mut rand_chacha::ChaCha8Rng|
+     -> Result<(f64, Vec<f64>, Vec<Vec<f64>>)> {
+        let xi = randn(rng, &[eval_n, 2], DType::F32, &Device::Cpu)?;
+        let x = net.forward(&xi)?.detach();
+        let k = ksd_u(&x, &target)?;
+        let p = rows(&x)?;
+        Ok((k, mode_shares(&p, &centres), p))
+    };
     // Per seed: (KSD, mode shares, exact-sample KSD, initial KSD, metrics.csv
     // rows, the final samples; the plot shows the first seed's).
     let config = serde_json::json!({
         "target": {"modes": modes, "radius": radius, "std": std},
-        "steps": steps, "batch": batch, "lr": lr, "hidden": hidden, "skip": skip,
+        "sampler": "stein-nn ReLU MLP + skip", "steps": steps, "batch": batch, "lr": lr, "hidden": hidden, "skip": skip,
         "out_gain": out_gain, "eval_samples": eval_n, "eval_every": eval_every,
     });
     let per_seed = ctx.over_seeds(&config, |seed, rng| {
         let mut trace: Vec<Vec<f64>> = Vec::new();
-        let net = Mlp::new(&[2, hidden, hidden, 2], out_gain, skip, rng)?;
+        let net = Sampler::new(hidden, out_gain, skip, rng)?;
         let mut opt = candle_nn::AdamW::new(
-            net.vars.clone(),
+            vec![net.net.var().clone()],
             candle_nn::ParamsAdamW {
                 lr,
                 weight_decay: 0.0,
