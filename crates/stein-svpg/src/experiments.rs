@@ -654,7 +654,10 @@ impl MethodGrid {
                 .paper(paper_iters),
             );
             let title = format!("{}, {}", est.label(), task_title(*task));
+            // Table 1's figure is the best agent's return (its curves' peak in
+            // the authors' notebook), so it stands beside the best agent's curve.
             let (b, m) = curves(runs, method.label());
+            let b = b.with_reference(paper_best);
             for (panels, curve) in [(&mut panels_best, b), (&mut panels_mean, m)] {
                 match panels.iter_mut().find(|(t, _)| *t == title) {
                     Some((_, v)) => v.push(curve),

@@ -207,6 +207,8 @@ pub struct Curve {
     pub label: String,
     /// `(x, mean, low, high)` per point.
     pub points: Vec<(f64, f64, f64, f64)>,
+    /// The paper's figure for this curve, drawn as a dashed line in its colour.
+    pub reference: Option<f64>,
 }
 
 impl Curve {
@@ -234,7 +236,15 @@ impl Curve {
         Curve {
             label: label.to_string(),
             points,
+            reference: None,
         }
+    }
+
+    /// The curve with the paper's figure `v` beside it (a dashed line); a
+    /// non-finite `v` draws none.
+    pub fn with_reference(mut self, v: f64) -> Self {
+        self.reference = v.is_finite().then_some(v);
+        self
     }
 }
 
@@ -290,6 +300,10 @@ pub fn curve_panels(
                 y0 = y0.min(lo);
                 y1 = y1.max(hi);
             }
+            for r in curves.iter().filter_map(|c| c.reference) {
+                y0 = y0.min(r);
+                y1 = y1.max(r);
+            }
             if !(x0.is_finite() && y0.is_finite()) {
                 continue;
             }
@@ -330,6 +344,28 @@ pub fn curve_panels(
                         PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
                     });
                 }
+                if let Some(r) = c.reference {
+                    chart
+                        .draw_series(DashedLineSeries::new(
+                            [(x0, r), (x1, r)],
+                            8,
+                            6,
+                            colour.stroke_width(1),
+                        ))
+                        .map_err(|e| e.to_string())?;
+                }
+            }
+            if text && curves.iter().any(|c| c.reference.is_some()) {
+                // One legend entry for every dashed line.
+                chart
+                    .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+                    .map_err(|e| e.to_string())?
+                    .label("dashed: the paper's figure")
+                    .legend(|(x, y)| {
+                        EmptyElement::at((x, y))
+                            + PathElement::new(vec![(0, 0), (6, 0)], BLACK)
+                            + PathElement::new(vec![(12, 0), (18, 0)], BLACK)
+                    });
             }
             if text {
                 chart
