@@ -3,9 +3,11 @@
 //! `cargo run --release -p stein-pg --features experiments --example own_estimator -- reproduce`.
 //! `RankA2c` is A2C with its advantages replaced by their centred ranks in
 //! [-1, 1] (as evolution strategies rank returns): no outlier sets their scale.
+use rand_chacha::ChaCha8Rng;
 use stein_pg::{evaluate, train, A2cParams, Batch, PolicyGradient, PolicyOutputs};
 use stein_pg::{Losses, Result as PgResult, Rollout, Targets, ValidA2cParams};
-use stein_sweep::{Experiment, Metric, Outcome, Registry, Result, RunCtx, SweepError, Table};
+use stein_sweep::{run_grid, Experiment, GridExperiment, Metric, Outcome, Profile, Registry};
+use stein_sweep::{Result, RunCtx, SweepError};
 
 /// A2C on rank-transformed advantages.
 struct RankA2c(ValidA2cParams);
@@ -32,66 +34,59 @@ impl PolicyGradient for RankA2c {
     }
 }
 
-/// Env steps per run: a smoke test, or pg-sanity's 200k-step A2C budget.
-fn steps(ctx: &RunCtx) -> usize {
-    ctx.profile.pick(20_000, 200_000)
+/// A2C against rank-A2C on CartPole-v1: a cell is one run's test return.
+struct RankVsA2c;
+
+/// A cell's config: the estimator and the run's env steps.
+#[derive(serde::Serialize)]
+struct Run {
+    estimator: &'static str,
+    steps: usize,
 }
 
-fn rank_a2c(ctx: &RunCtx) -> Result<Outcome> {
-    let lib = |e: stein_pg::PgError| SweepError::Library(format!("stein-pg: {e}"));
-    let a2c = A2cParams::default().check().map_err(lib)?;
-    // Each cell's config: what it depends on besides its label and seed.
-    let methods = ["a2c", "rank-a2c"].map(|m| (m.to_string(), steps(ctx)));
-    ctx.progress.set_length(2 * ctx.seeds.len() as u64);
-    let returns = ctx.over_grid(&methods, |method, seed, _rng| {
-        let (run, steps) = (&a2c.get().run, steps(ctx));
-        let report = match method {
-            "a2c" => train("CartPole-v1", &a2c, run, seed, steps, None),
-            _ => train("CartPole-v1", &RankA2c(a2c.clone()), run, seed, steps, None),
+impl GridExperiment for RankVsA2c {
+    type Config = Run;
+    type Cell = f64;
+    fn configs(&self, profile: Profile) -> Result<Vec<(String, Run)>> {
+        // A smoke test, or pg-sanity's 200k-step A2C budget.
+        let steps = profile.pick(20_000, 200_000);
+        let run = |estimator: &'static str| (estimator.to_string(), Run { estimator, steps });
+        Ok(vec![run("a2c"), run("rank-a2c")])
+    }
+    fn cell(&self, run: &Run, seed: u64, _rng: &mut ChaCha8Rng) -> Result<f64> {
+        let lib = |e: stein_pg::PgError| SweepError::Library(format!("stein-pg: {e}"));
+        let a2c = A2cParams::default().check().map_err(lib)?;
+        let (params, env) = (&a2c.get().run, "CartPole-v1");
+        let report = match run.estimator {
+            "a2c" => train(env, &a2c, params, seed, run.steps, None),
+            _ => train(env, &RankA2c(a2c.clone()), params, seed, run.steps, None),
         };
         let eval_seed = stein_envs::evaluation_seed(seed, stein_envs::OWN_STARTS_STRIDE);
-        let v = evaluate(
-            &report.map_err(lib)?.agent,
-            "CartPole-v1",
-            20,
-            eval_seed,
-            true,
-        );
-        ctx.progress.inc(1);
-        Ok(v.map_err(lib)?.iter().sum::<f64>() / 20.0)
-    })?;
-    let mut out = Outcome {
-        table: Table::new(&["seed", "a2c", "rank_a2c"]),
-        ..Default::default()
-    };
-    for (k, seed) in ctx.seeds.iter().enumerate() {
-        out.table
-            .push(vec![seed as f64, returns[0][k], returns[1][k]]);
+        let v = evaluate(&report.map_err(lib)?.agent, env, 20, eval_seed, true).map_err(lib)?;
+        Ok(v.iter().sum::<f64>() / v.len() as f64)
     }
-    let about = "CartPole-v1: mean deterministic test return (20 episodes), mean over seeds";
-    for ((method, _), r) in methods.iter().zip(&returns) {
-        let key = format!("{}_cartpole", method.replace('-', "_"));
-        out.metrics.push(Metric::over_seeds(&key, r, about));
+    fn report(&self, _ctx: &RunCtx, runs: &[(String, Run)], cells: &[Vec<f64>]) -> Result<Outcome> {
+        let mut out = Outcome::default();
+        let about = "CartPole-v1: mean deterministic test return (20 episodes), mean over seeds";
+        for ((estimator, _), r) in runs.iter().zip(cells) {
+            let key = format!("{}_cartpole", estimator.replace('-', "_"));
+            out.metrics.push(Metric::over_seeds(&key, r, about));
+        }
+        out.config("steps", runs[0].1.steps);
+        Ok(out)
     }
-    out.config("steps", steps(ctx));
-    Ok(out)
 }
 
 /// The program's experiments: its own (the library's could stand beside it).
 pub fn registry() -> Registry {
-    let description = "A2C and A2C on rank-transformed advantages on CartPole-v1";
-    let paper = "none: a user's own estimator beside A2C";
-    let run = rank_a2c;
+    let rank_a2c = Experiment {
+        name: "rank-a2c",
+        description: "A2C and A2C on rank-transformed advantages on CartPole-v1",
+        paper: "none: a user's own estimator beside A2C",
+        run: |ctx| run_grid(&RankVsA2c, ctx),
+    };
     let program = "cargo run -p stein-pg --features experiments --example own_estimator --";
-    Registry::new(
-        program,
-        vec![Experiment {
-            name: "rank-a2c",
-            description,
-            paper,
-            run,
-        }],
-    )
+    Registry::new(program, vec![rank_a2c])
 }
 
 pub fn main() -> std::process::ExitCode {
