@@ -105,7 +105,21 @@ impl Ddpg {
         batch: &ReplaySample,
         rng: &mut R,
     ) -> Result<DdpgStats> {
-        let p = self.params.get();
+        let (stats, loss_grad) = self.critic_step_and_actor_gradient(batch, rng)?;
+        self.step_actor(&loss_grad)?;
+        Ok(stats)
+    }
+
+    /// Steps 1 and 2 of an update (the critic's Bellman step) and the
+    /// gradient of step 3's actor loss `-mean_b Q(s_b, mu(s_b))` in the actor's
+    /// flat parameters `[1, P]`, without stepping the actor: minus it is the
+    /// deterministic policy gradient, the ascent direction of `mean Q`
+    /// (Silver et al. 2014) that SVPG over DDPG particles moves by.
+    pub fn critic_step_and_actor_gradient<R: Rng + ?Sized>(
+        &mut self,
+        batch: &ReplaySample,
+        rng: &mut R,
+    ) -> Result<(DdpgStats, Tensor)> {
         let b = batch.rewards.len();
         let (obs_dim, act_dim) = (self.critic.obs_dim(), self.critic.act_dim());
         let dev = self.critic.network().device().clone();
@@ -119,7 +133,7 @@ impl Ddpg {
         // 2. The shared Bellman step.
         let bell = self.critic.bellman_step(batch, &v_next)?;
 
-        // 3. Deterministic policy gradient: minimise -mean Q(s, mu(s)).
+        // 3. Deterministic policy gradient: the gradient of -mean Q(s, mu(s)).
         let s = Tensor::from_slice(&batch.obs, (b, obs_dim), &dev)?;
         let a = self
             .actor
@@ -133,20 +147,31 @@ impl Ddpg {
         let grads = loss.backward()?;
         let g = grads
             .get(self.actor.network().params())
-            .ok_or_else(|| SqlError::NonFinite("the actor loss has no gradient".into()))?;
-        self.actor_adam.step(self.actor.network().var(), g)?;
+            .ok_or_else(|| SqlError::NonFinite("the actor loss has no gradient".into()))?
+            .clone();
+        let stats = DdpgStats {
+            q_loss: bell.loss,
+            mean_q: bell.mean_q,
+            mean_target: bell.mean_target,
+            actor_loss: loss_v,
+        };
+        Ok((stats, g))
+    }
+
+    /// Adam descends `loss_grad` `[1, P]` in the actor's parameters (the
+    /// gradient of the actor loss, or minus any ascent direction), then the
+    /// actor's target follows.
+    pub fn step_actor(&mut self, loss_grad: &Tensor) -> Result<()> {
+        let p = self.params.get();
+        self.actor_adam
+            .step(self.actor.network().var(), loss_grad)?;
         follow_target(
             self.actor.network(),
             self.actor_target.network(),
             p.actor_target_update,
             self.critic.updates(),
         )?;
-        Ok(DdpgStats {
-            q_loss: bell.loss,
-            mean_q: bell.mean_q,
-            mean_target: bell.mean_target,
-            actor_loss: loss_v,
-        })
+        Ok(())
     }
 
     /// Adds every network and optimizer to a checkpoint.

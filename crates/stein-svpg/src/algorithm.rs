@@ -92,6 +92,59 @@ pub fn svpg_direction(
     Ok(phi.to_dtype(theta.dtype())?)
 }
 
+/// The kernel's facts behind one direction (NaN and 0 without a kernel).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KernelFacts {
+    pub bandwidth: f64,
+    pub mean_kernel: f64,
+}
+
+/// The particles' direction for `method`: the one Stein step of every SVPG
+/// here, over on-policy estimators ([`Svpg`]) and off-policy learners alike.
+/// `grad_j` `[n, P]` holds each particle's ascent direction of its objective.
+/// SVPG's direction is [`svpg_direction`] with the repulsion's terms on the
+/// policy parameters `theta` and `grad J` times `scale` (the paper's `J` as the
+/// return over `T` steps is `T` times a per-sample estimate; 1 keeps it);
+/// Independent's and Joint's is `grad J` itself.
+#[allow(clippy::too_many_arguments)]
+pub fn stein_step<R: Repulsion + ?Sized>(
+    method: Method,
+    theta: &Tensor,
+    grad_j: Tensor,
+    scale: f64,
+    repulsion: &mut R,
+    rollout: Option<&stein_pg::Rollout>,
+    alpha: f64,
+    prior: Prior,
+) -> Result<(Tensor, KernelFacts)> {
+    match method {
+        Method::Svpg => {
+            let terms = repulsion.terms(&RepulsionInput {
+                policy_params: theta,
+                rollout,
+            })?;
+            let grad_j = if scale == 1.0 {
+                grad_j
+            } else {
+                grad_j.affine(scale, 0.0)?
+            };
+            let phi = svpg_direction(theta, &grad_j, &terms, alpha, prior)?;
+            let facts = KernelFacts {
+                bandwidth: terms.bandwidth,
+                mean_kernel: terms.mean_kernel,
+            };
+            Ok((phi, facts))
+        }
+        Method::Independent | Method::Joint => Ok((
+            grad_j,
+            KernelFacts {
+                bandwidth: f64::NAN,
+                mean_kernel: 0.0,
+            },
+        )),
+    }
+}
+
 /// What one iteration reports.
 #[derive(Debug, Clone, PartialEq)]
 pub struct IterationStats {
@@ -337,24 +390,25 @@ impl<E: PolicyGradient, R: Repulsion> Svpg<E, R> {
                 // 5. The direction.
                 let clock = Instant::now();
                 let theta = self.agent.actor.params().detach();
-                let phi = match p.method {
-                    Method::Svpg => {
-                        let terms = self.repulsion.terms(&RepulsionInput {
-                            policy_params: &theta,
-                            rollout: Some(&rollout),
-                        })?;
-                        bandwidth = terms.bandwidth;
-                        mean_kernel = terms.mean_kernel;
-                        // grad J of the paper's J, the return over T steps,
-                        // from the estimator's per-sample mean.
-                        let grad_j = match p.objective {
-                            Objective::Return => grad_j.affine(p.num_steps as f64, 0.0)?,
-                            Objective::PerSample => grad_j,
-                        };
-                        svpg_direction(&theta, &grad_j, &terms, alpha, p.prior)?
-                    }
-                    Method::Independent | Method::Joint => grad_j,
+                // grad J of the paper's J, the return over T steps, from the
+                // estimator's per-sample mean.
+                let scale = match p.objective {
+                    Objective::Return => p.num_steps as f64,
+                    Objective::PerSample => 1.0,
                 };
+                let (phi, facts) = stein_step(
+                    p.method,
+                    &theta,
+                    grad_j,
+                    scale,
+                    &mut self.repulsion,
+                    Some(&rollout),
+                    alpha,
+                    p.prior,
+                )?;
+                if p.method == Method::Svpg {
+                    (bandwidth, mean_kernel) = (facts.bandwidth, facts.mean_kernel);
+                }
                 let phi_norms = row_norms(&[&phi])?.to_vec1::<f32>()?;
                 if let Some(i) = phi_norms.iter().position(|x| !x.is_finite()) {
                     return Err(SvpgError::NonFinite(format!(

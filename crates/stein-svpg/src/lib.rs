@@ -26,13 +26,17 @@ pub mod error;
 #[cfg(feature = "experiments")]
 pub mod experiments;
 pub mod metrics;
+pub mod offpolicy;
 pub mod params;
 pub mod presets;
 pub mod repulsion;
 
-pub use algorithm::{prior_score, svpg_direction, IterationStats, StepTimes, Svpg};
+pub use algorithm::{
+    prior_score, stein_step, svpg_direction, IterationStats, KernelFacts, StepTimes, Svpg,
+};
 pub use error::{Result, SvpgError};
 pub use metrics::IterationCsv;
+pub use offpolicy::{OffPolicyParams, OffPolicySvpg, RoundStats, ValidOffPolicyParams};
 pub use params::{Method, Objective, Prior, SampleBudget, Sampling, SvpgParams, ValidSvpgParams};
 pub use presets::{AnyEstimator, Estimator, Preset, Recipe};
 pub use repulsion::{KernelRepulsion, NoInteraction, Repulsion, RepulsionInput, RepulsionTerms};
