@@ -12,6 +12,8 @@ use crate::{Method, SampleBudget, Svpg, ValidSvpgParams};
 use serde::{Deserialize, Serialize};
 use stein_sweep::plot::{curve_panels, Curve};
 use stein_sweep::RunCtx;
+mod ddpg;
+
 use stein_sweep::{Experiment, Metric, Outcome, Table};
 use stein_sweep::{Result, SweepError};
 
@@ -35,6 +37,12 @@ pub fn experiments() -> Vec<Experiment> {
             description: "SVPG-A2C on cartpole swing-up with alpha in {1, 10, 100} beside Independent",
             paper: "Liu et al. 2017, Fig. 4: alpha = 10 best, alpha = 100 over-repels, small alpha behaves like independent agents",
             run: alpha_sweep,
+        },
+        Experiment {
+            name: "svpg-ddpg",
+            description: "SVPG over DDPG particles against Independent DDPG particles on MountainCarContinuous-v0 and rllab cart-pole balancing: share of seeds reaching the goal",
+            paper: "the SVPG authors' companion SVPG-DDPG (jsikyoon's svpg_ddpg: 3 particles, alpha 1, Adam 1e-4, 400-300 networks; MountainCarContinuous and InvertedPendulum)",
+            run: |ctx| stein_sweep::run_grid(&ddpg::SvpgDdpg, ctx),
         },
         Experiment {
             name: "svpg-easy",

@@ -1,0 +1,217 @@
+//! `svpg-ddpg`: SVPG over DDPG particles against Independent DDPG particles
+//! (the SVPG-DDPG of the SVPG authors' companion code, jsikyoon's `svpg_ddpg`:
+//! 3 particles, alpha 1, Adam 1e-4, 400-300 networks), on
+//! MountainCarContinuous-v0, where exploration is hard and diversity in
+//! parameter space could help, and on rllab's cart-pole balancing.
+//!
+//! jsikyoon ran MuJoCo's InvertedPendulum; the registry's pole task is
+//! rllab's cart-pole (`RllabCartpole-v0`): a pole on a cart pushed by a
+//! bounded force, 500 steps, reward 10 per step while the pole stays up,
+//! where InvertedPendulum gives 1 per step for up to 1000 steps with a
+//! MuJoCo cart-pole model. Both end an episode when the pole falls.
+//!
+//! A cell is one seed of one (task, method): its particles train for the
+//! profile's env steps (every particle the same number: the same budget for
+//! both methods), recording the first step at which any particle's training
+//! episode reaches the goal, then every particle's deterministic test return.
+
+use serde::{Deserialize, Serialize};
+use stein_sql::{DdpgParams, QParams, TargetUpdate};
+use stein_sweep::{GridExperiment, Metric, Outcome, Profile, Result, RunCtx, Table};
+
+use super::svpg_err;
+use crate::{Method, OffPolicyParams, OffPolicySvpg, Prior};
+
+/// The experiment (see the module docs).
+pub struct SvpgDdpg;
+
+/// A task and its goal.
+#[derive(Debug, Clone, Copy, Serialize)]
+struct Task {
+    key: &'static str,
+    env: &'static str,
+    /// The training return that counts as reaching the goal.
+    goal: f64,
+}
+
+const TASKS: [Task; 2] = [
+    // Gymnasium's MountainCarContinuous-v0 gives 100 at the flag less the
+    // actions' cost; 90 is its "solved" line (Gymnasium's reward threshold).
+    Task {
+        key: "mountaincar",
+        env: "MountainCarContinuous-v0",
+        goal: 90.0,
+    },
+    // rllab balancing: 95% of its 10-per-step maximum over 500 steps, as svpg-easy.
+    Task {
+        key: "balance",
+        env: "RllabCartpole-v0",
+        goal: 4750.0,
+    },
+];
+
+const METHODS: [Method; 2] = [Method::Independent, Method::Svpg];
+
+/// Everything a cell depends on besides its seed.
+#[derive(Debug, Clone, Serialize)]
+pub struct Config {
+    task: Task,
+    method: &'static str,
+    particles: usize,
+    alpha: f64,
+    hidden: Vec<usize>,
+    steps: usize,
+    test_episodes: usize,
+    /// The particles' DDPG settings (no serde form: their `Debug` text).
+    ddpg_settings: String,
+    #[serde(skip)]
+    ddpg: DdpgParams,
+}
+
+/// What one cell keeps.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Cell {
+    /// The first env step at which a particle's training episode reached the goal.
+    first_goal_step: Option<usize>,
+    /// Every particle's deterministic test return after training.
+    tests: Vec<f64>,
+}
+
+impl GridExperiment for SvpgDdpg {
+    type Config = Config;
+    type Cell = Cell;
+
+    fn configs(&self, profile: Profile) -> Result<Vec<(String, Config)>> {
+        // jsikyoon's networks at the paper profile; smaller ones and a
+        // shorter run keep the quick profile a smoke test of the setup.
+        let hidden = profile.pick(vec![64, 64], vec![400, 300]);
+        let steps = profile.pick(5_000, 100_000);
+        let ddpg = DdpgParams {
+            q: QParams {
+                hidden: hidden.clone(),
+                // Lillicrap et al. 2016: critic 1e-3, actor 1e-4 (jsikyoon's 1e-4).
+                q_adam: stein_nn::AdamParams::with_lr(1e-3),
+                replay_capacity: steps,
+                batch_size: 64,
+                discount: 0.99,
+                reward_scale: 1.0,
+                target_update: TargetUpdate::Polyak { tau: 0.001 },
+                learning_starts: 1000,
+                train_every: 1,
+                gradient_steps: 1,
+            },
+            actor_adam: stein_nn::AdamParams::with_lr(1e-4),
+            exploration_std: 0.1,
+            actor_target_update: TargetUpdate::Polyak { tau: 0.001 },
+        };
+        let mut out = Vec::new();
+        for task in TASKS {
+            for method in METHODS {
+                let config = Config {
+                    task,
+                    method: method.name(),
+                    particles: 3,
+                    alpha: 1.0,
+                    hidden: hidden.clone(),
+                    steps,
+                    test_episodes: 3,
+                    ddpg_settings: format!("{ddpg:?}"),
+                    ddpg: ddpg.clone(),
+                };
+                out.push((format!("{}_{}", task.key, method.name()), config));
+            }
+        }
+        Ok(out)
+    }
+
+    fn cell(&self, c: &Config, seed: u64, _rng: &mut rand_chacha::ChaCha8Rng) -> Result<Cell> {
+        let method = METHODS
+            .into_iter()
+            .find(|m| m.name() == c.method)
+            .unwrap_or(Method::Svpg);
+        let params = OffPolicyParams {
+            method,
+            particles: c.particles,
+            alpha: c.alpha,
+            prior: Prior::Flat,
+            ddpg: c.ddpg.clone(),
+        }
+        .check()
+        .map_err(svpg_err)?;
+        let mut run = OffPolicySvpg::new(c.task.env, &params, seed).map_err(svpg_err)?;
+        for _ in 0..c.steps {
+            run.step().map_err(svpg_err)?;
+        }
+        let first_goal_step = run
+            .episodes()
+            .iter()
+            .flat_map(|e| e.iter().filter(|(_, r)| *r >= c.task.goal).map(|(s, _)| *s))
+            .min();
+        let eval_seed = stein_envs::evaluation_seed(seed, stein_envs::OWN_STARTS_STRIDE);
+        let tests = run.evaluate(c.test_episodes, eval_seed).map_err(svpg_err)?;
+        Ok(Cell {
+            first_goal_step,
+            tests,
+        })
+    }
+
+    fn report(
+        &self,
+        ctx: &RunCtx,
+        configs: &[(String, Config)],
+        cells: &[Vec<Cell>],
+    ) -> Result<Outcome> {
+        let mut out = Outcome {
+            table: Table::new(&["config", "seed", "first_goal_step", "best_test"]),
+            ..Default::default()
+        };
+        let best = |c: &Cell| c.tests.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        for (k, ((label, config), runs)) in configs.iter().zip(cells).enumerate() {
+            let mut firsts = Vec::new();
+            for (seed, c) in ctx.seeds.iter().zip(runs) {
+                let first = c.first_goal_step.map_or(f64::NAN, |s| s as f64);
+                out.table.push(vec![k as f64, seed as f64, first, best(c)]);
+                firsts.push(
+                    c.first_goal_step
+                        .map_or("never".to_string(), |s| s.to_string()),
+                );
+            }
+            let reached = runs.iter().filter(|c| c.first_goal_step.is_some()).count();
+            out.metrics.push(Metric::new(
+                &format!("{label}_goal_share"),
+                reached as f64 / runs.len().max(1) as f64,
+                &format!(
+                    "share of seeds in which some particle's training episode reached the goal (return >= {}) within {} steps",
+                    config.task.goal, config.steps
+                ),
+            ));
+            let tests: Vec<f64> = runs.iter().map(best).collect();
+            out.metrics.push(Metric::over_seeds(
+                &format!("{label}_best_test"),
+                &tests,
+                "the best particle's deterministic test return after training, mean over seeds",
+            ));
+            out.notes.push(format!(
+                "{label}: first step at which a particle reached the goal, per seed: {}.",
+                firsts.join(", ")
+            ));
+        }
+        if let Some((_, c)) = configs.first() {
+            out.config("particles", c.particles);
+            out.config("alpha", c.alpha);
+            out.config("hidden", serde_json::json!(c.hidden));
+            out.config("env_steps_per_particle", c.steps);
+        }
+        out.config(
+            "configs",
+            serde_json::json!(configs.iter().map(|(l, _)| l.as_str()).collect::<Vec<_>>()),
+        );
+        out.notes.push(
+            "Both methods take the same env steps per particle and the same updates; SVPG's kernel is the RBF on \
+             the actors' flat parameters with the median bandwidth. No threshold: the experiment measures what the \
+             repulsion does to exploration."
+                .into(),
+        );
+        Ok(out)
+    }
+}
