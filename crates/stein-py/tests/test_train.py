@@ -62,11 +62,41 @@ def test_callback_errors_propagate_and_other_answers_are_type_errors():
         steinrl.svpg.train("CartPole-v1", **{**SMALL_SVPG, "iterations": 5}, callback=lambda m: 1)
 
 
-def interrupted_after(seconds):
-    """A timer that sends this process SIGINT, as Ctrl-C does."""
-    timer = threading.Timer(seconds, lambda: os.kill(os.getpid(), signal.SIGINT))
-    timer.start()
-    return timer
+class CtrlC:
+    """Sends this process SIGINT, as Ctrl-C does, every 0.2 s from `after`
+    seconds on until the block ends, and raises KeyboardInterrupt for the
+    first one only. A single signal can be lost to the run: the interpreter
+    handles a pending signal wherever it next runs bytecode, and an object
+    finaliser that the collector happens to run from Rust swallows the
+    KeyboardInterrupt it raises there. Later signals are ignored, so none
+    escapes the `pytest.raises` block."""
+
+    def __init__(self, after):
+        self.after, self.done, self.raised = after, threading.Event(), False
+
+    def handler(self, signum, frame):
+        if not self.raised:
+            self.raised = True
+            raise KeyboardInterrupt
+
+    def send(self):
+        if self.done.wait(self.after):
+            return
+        while not self.done.is_set():
+            os.kill(os.getpid(), signal.SIGINT)
+            self.done.wait(0.2)
+
+    def __enter__(self):
+        self.old = signal.signal(signal.SIGINT, self.handler)
+        self.thread = threading.Thread(target=self.send)
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.done.set()
+        self.thread.join()
+        signal.signal(signal.SIGINT, self.old)
+        return False
 
 
 @pytest.mark.skipif(not hasattr(signal, "SIGINT"), reason="needs SIGINT")
@@ -74,18 +104,12 @@ def test_ctrl_c_interrupts_a_run_in_rust():
     # Far more iterations than the test could wait for: only the interrupt
     # ends these runs. The signal arrives while Rust runs detached from the
     # interpreter and is raised at the next iteration's (SQL: episode's) end.
-    timer = interrupted_after(0.5)
-    try:
+    with CtrlC(after=0.5):
         with pytest.raises(KeyboardInterrupt):
             steinrl.svpg.train("CartPole-v1", **{**SMALL_SVPG, "iterations": 10**9})
-    finally:
-        timer.cancel()
-    timer = interrupted_after(0.5)
-    try:
+    with CtrlC(after=0.5):
         with pytest.raises(KeyboardInterrupt):
             steinrl.sql.train("Pendulum-v1", steps=10**9)
-    finally:
-        timer.cancel()
 
 
 def test_policies_act_on_numpy_and_round_trip_through_checkpoints(tmp_path):
