@@ -116,6 +116,7 @@ pub fn svpg_error(e: SvpgError) -> PyErr {
         SvpgError::Kernel(e) => return kernel_error(e),
         SvpgError::Ops(e) => return ops_error(e),
         SvpgError::Env(e) => return env_error(e),
+        SvpgError::Sql(e) => return sql_error(e),
         SvpgError::Io { .. } => Io,
         SvpgError::Candle(_) | SvpgError::NonFinite(_) => Runtime,
         SvpgError::InvalidParam { .. } | SvpgError::Shape { .. } => Value,

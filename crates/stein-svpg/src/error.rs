@@ -13,6 +13,9 @@ pub enum SvpgError {
     Ops(#[from] stein_ops::OpsError),
     #[error(transparent)]
     Env(#[from] stein_envs::EnvError),
+    /// The DDPG particles' errors (SVPG over off-policy learners).
+    #[error(transparent)]
+    Sql(#[from] stein_sql::SqlError),
     #[error("candle: {0}")]
     Candle(#[from] candle_core::Error),
     /// A hyperparameter outside its domain.

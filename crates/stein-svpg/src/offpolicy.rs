@@ -28,7 +28,9 @@ use rand_chacha::ChaCha8Rng;
 use stein_envs::{registry, Action, Env};
 use stein_kernels::Rbf;
 use stein_nn::ReplayBuffer;
-use stein_sql::{env_dims, to_env_action, Ddpg, DdpgParams, ValidDdpgParams};
+use stein_sql::{
+    env_dims, evaluate, to_env_action, Ddpg, DdpgParams, EvalOptions, ValidDdpgParams,
+};
 
 use crate::algorithm::{stein_step, KernelFacts};
 use crate::error::{Result, SvpgError};
@@ -71,7 +73,7 @@ impl OffPolicyParams {
                 });
             }
         }
-        let ddpg = self.ddpg.check().map_err(sql_err)?;
+        let ddpg = self.ddpg.check()?;
         Ok(ValidOffPolicyParams(self.clone(), ddpg))
     }
 }
@@ -83,13 +85,6 @@ pub struct ValidOffPolicyParams(OffPolicyParams, ValidDdpgParams);
 impl ValidOffPolicyParams {
     pub fn get(&self) -> &OffPolicyParams {
         &self.0
-    }
-}
-
-fn sql_err(e: stein_sql::SqlError) -> SvpgError {
-    SvpgError::InvalidParam {
-        name: "ddpg",
-        reason: e.to_string(),
     }
 }
 
@@ -144,7 +139,7 @@ impl<R: Repulsion> OffPolicySvpg<R> {
         let envs = (0..p.particles)
             .map(|_| registry::make(env_name))
             .collect::<std::result::Result<Vec<_>, _>>()?;
-        let (obs_dim, act_dim) = env_dims(envs[0].as_ref()).map_err(sql_err)?;
+        let (obs_dim, act_dim) = env_dims(envs[0].as_ref())?;
         let agents = if p.method == Method::Joint {
             1
         } else {
@@ -153,9 +148,13 @@ impl<R: Repulsion> OffPolicySvpg<R> {
         let mut learners = Vec::with_capacity(agents);
         let mut buffers = Vec::with_capacity(agents);
         for _ in 0..agents {
-            learners.push(
-                Ddpg::new(obs_dim, act_dim, &params.1, &mut rng, &Device::Cpu).map_err(sql_err)?,
-            );
+            learners.push(Ddpg::new(
+                obs_dim,
+                act_dim,
+                &params.1,
+                &mut rng,
+                &Device::Cpu,
+            )?);
             buffers.push(ReplayBuffer::new(
                 obs_dim,
                 act_dim,
@@ -253,21 +252,21 @@ impl<R: Repulsion> OffPolicySvpg<R> {
     /// One env step of every copy and, when due, its rounds of updates (see
     /// the module docs); the last round's figures if one ran.
     pub fn step(&mut self) -> Result<Option<RoundStats>> {
-        let q = self.params.get().ddpg.q.clone();
+        let q = &self.params.get().ddpg.q;
+        let (learning_starts, train_every) = (q.learning_starts, q.train_every.max(1));
+        let (gradient_steps, batch_size) = (q.gradient_steps, q.batch_size);
         let act_dim = self.learners[0].critic().act_dim();
         let mut env_a = Vec::with_capacity(act_dim);
         let mut next = vec![0.0f32; self.obs[0].len()];
         for c in 0..self.envs.len() {
             // 1. Act and store.
-            let a: Vec<f32> = if self.global_step < q.learning_starts {
+            let a: Vec<f32> = if self.global_step < learning_starts {
                 (0..act_dim)
                     .map(|_| self.rng.random_range(-1.0f32..1.0))
                     .collect()
             } else {
                 let l = self.learner_of(c);
-                self.learners[l]
-                    .action(&self.obs[c], true, &mut self.rng)
-                    .map_err(sql_err)?
+                self.learners[l].action(&self.obs[c], true, &mut self.rng)?
             };
             to_env_action(self.envs[c].action_space(), &a, &mut env_a);
             let info = self.envs[c].step_into(Action::Continuous(&env_a), &mut next)?;
@@ -282,14 +281,14 @@ impl<R: Repulsion> OffPolicySvpg<R> {
             }
         }
         self.global_step += 1;
-        let due = self.global_step >= q.learning_starts
-            && self.global_step.is_multiple_of(q.train_every.max(1));
+        let due =
+            self.global_step >= learning_starts && self.global_step.is_multiple_of(train_every);
         if !due {
             return Ok(None);
         }
         let mut last = None;
-        for _ in 0..q.gradient_steps {
-            last = Some(self.round(q.batch_size)?);
+        for _ in 0..gradient_steps {
+            last = Some(self.round(batch_size)?);
         }
         Ok(last)
     }
@@ -309,9 +308,8 @@ impl<R: Repulsion> OffPolicySvpg<R> {
             let mut rows = Vec::with_capacity(self.learners.len());
             for (l, learner) in self.learners.iter_mut().enumerate() {
                 let sample = self.buffers[l].sample(batch, &mut self.rng)?;
-                let (stats, loss_grad) = learner
-                    .critic_step_and_actor_gradient(&sample, &mut self.rng)
-                    .map_err(sql_err)?;
+                let (stats, loss_grad) =
+                    learner.critic_step_and_actor_gradient(&sample, &mut self.rng)?;
                 q_loss += stats.q_loss;
                 actor_loss += stats.actor_loss;
                 rows.push(loss_grad.neg()?);
@@ -331,7 +329,7 @@ impl<R: Repulsion> OffPolicySvpg<R> {
                     )));
                 }
                 phi_norm += norm;
-                learner.step_actor(&row.neg()?).map_err(sql_err)?;
+                learner.step_actor(&row.neg()?)?;
                 count += 1;
             }
         }
@@ -346,30 +344,19 @@ impl<R: Repulsion> OffPolicySvpg<R> {
 
     /// Each agent's mean return over `episodes` deterministic episodes (`mu(s)`
     /// without noise) on a fresh copy of the env, episode `k` reset with seed
-    /// `seed + k`.
+    /// `seed + k` (stein-sql's `evaluate`).
     pub fn evaluate(&mut self, episodes: usize, seed: u64) -> Result<Vec<f64>> {
         let name = self.envs[0].name().to_string();
-        let mut env = registry::make(&name)?;
-        let mut obs = vec![0.0f32; self.obs[0].len()];
-        let mut env_a = Vec::new();
+        let opts = EvalOptions {
+            episodes,
+            seed,
+            start_state: None,
+            record_paths: false,
+        };
         let mut out = Vec::with_capacity(self.learners.len());
         for learner in &self.learners {
-            let mut total = 0.0;
-            for k in 0..episodes {
-                env.reset_into(Some(seed.wrapping_add(k as u64)), &mut obs)?;
-                loop {
-                    let a = learner
-                        .action(&obs, false, &mut self.rng)
-                        .map_err(sql_err)?;
-                    to_env_action(env.action_space(), &a, &mut env_a);
-                    let info = env.step_into(Action::Continuous(&env_a), &mut obs)?;
-                    total += info.reward;
-                    if info.done() {
-                        break;
-                    }
-                }
-            }
-            out.push(total / episodes.max(1) as f64);
+            let eps = evaluate(learner, &name, &opts, &mut self.rng)?;
+            out.push(eps.iter().map(|e| e.ret).sum::<f64>() / episodes.max(1) as f64);
         }
         Ok(out)
     }
