@@ -398,8 +398,7 @@ pub fn reproduce(a: ReproduceArgs) -> Result<()> {
 fn discard_cells(out: &Path, name: &str) -> Result<()> {
     let keys = store::experiment_keys(out, name)?;
     for path in store::stored_cells(out)? {
-        let file = path.file_name().map(|f| f.to_string_lossy().to_string());
-        if file.is_some_and(|f| keys.iter().any(|k| f.starts_with(&format!("{k}-")))) {
+        if store::key_of(&path).is_some_and(|k| keys.iter().any(|mine| mine == k)) {
             std::fs::remove_file(&path).map_err(SweepError::io(&path))?;
         }
     }

@@ -640,7 +640,7 @@ fn wall_time_table(dir: &Path) -> Result<String> {
     let seconds = store::read_cell_seconds(&dir.join(store::CELL_SECONDS_FILE));
     let stored: std::collections::BTreeSet<String> = store::stored_cells(dir)?
         .iter()
-        .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .filter_map(|p| store::key_of(p).map(str::to_string))
         .collect();
     for exp in entries {
         let name = exp
@@ -648,10 +648,7 @@ fn wall_time_table(dir: &Path) -> Result<String> {
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
         let keys = store::experiment_keys(dir, &name)?;
-        let cells = keys
-            .iter()
-            .filter(|k| stored.iter().any(|f| f.starts_with(&format!("{k}-"))))
-            .count();
+        let cells = keys.iter().filter(|k| stored.contains(*k)).count();
         let times: std::collections::BTreeMap<&String, f64> = keys
             .iter()
             .filter_map(|k| seconds.get(k).map(|s| (k, *s)))

@@ -2,6 +2,7 @@
 //! stored cells of an experiment and the wall time each computed cell took.
 
 use crate::error::{Result, SweepError};
+use crate::numeric::NumericPath;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -60,6 +61,27 @@ pub fn remove_temp_files(dir: &Path) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The file-name tag of a numeric path: 8 hex digits of its hash, or
+/// `unrecorded` for cells stored before cells recorded their path.
+pub fn path_tag(path: Option<&NumericPath>) -> String {
+    match path {
+        Some(p) => format!("{:08x}", crate::hash::name_key(&p.to_string()) as u32),
+        None => "unrecorded".into(),
+    }
+}
+
+/// The file name of cell `key` computed on `path`.
+pub fn cell_file_name(key: &str, path: Option<&NumericPath>) -> String {
+    format!("{key}-{}.json", path_tag(path))
+}
+
+/// The key of the stored cell file at `path` (its name up to the numeric
+/// path's tag), or None for a file not named as a cell.
+pub fn key_of(path: &Path) -> Option<&str> {
+    let name = path.file_name()?.to_str()?.strip_suffix(".json")?;
+    name.split_once('-').map(|(key, _)| key)
 }
 
 /// The folder of a sweep's cells, shared by its experiments: `DIR/cells`.
@@ -159,11 +181,7 @@ pub fn unasked_cells(out: &Path) -> Result<Vec<PathBuf>> {
     }
     Ok(stored_cells(out)?
         .into_iter()
-        .filter(|p| {
-            let name = p.file_name().map(|n| n.to_string_lossy().to_string());
-            let key = name.as_deref().and_then(|n| n.split('-').next());
-            !key.is_some_and(|k| asked.contains(k))
-        })
+        .filter(|p| !key_of(p).is_some_and(|k| asked.contains(k)))
         .collect())
 }
 
@@ -183,6 +201,22 @@ pub fn experiment_keys(out: &Path, name: &str) -> Result<Vec<String>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_cell_file_name_gives_its_key_back() {
+        let key = "0123456789abcdef0123456789abcdef";
+        let path = NumericPath {
+            tanh: "fma".into(),
+            gemm: "avx2".into(),
+            tiled: "avx2".into(),
+        };
+        for p in [Some(&path), None] {
+            let file = Path::new("cells").join(cell_file_name(key, p));
+            assert_eq!(key_of(&file), Some(key));
+        }
+        assert_eq!(key_of(Path::new("cells/notes.txt")), None);
+        assert_eq!(key_of(Path::new("cells/cells.json")), None);
+    }
 
     #[test]
     fn atomic_write_leaves_no_temp_file() {

@@ -34,8 +34,8 @@ use crate::numeric::{NumericPath, PathCounts};
 use crate::report;
 use crate::seeds::SeedSet;
 use crate::store::{
-    move_aside, record_cell_seconds, remove_temp_files, write_atomic, IndexEntry, CELLS_DIR,
-    INDEX_FILE, WORK_DIR,
+    cell_file_name, move_aside, record_cell_seconds, remove_temp_files, write_atomic, IndexEntry,
+    CELLS_DIR, INDEX_FILE, WORK_DIR,
 };
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rand::SeedableRng;
@@ -147,20 +147,6 @@ fn canonical_json(value: &Value, out: &mut String) {
         }
         other => out.push_str(&other.to_string()),
     }
-}
-
-/// The file-name tag of a numeric path: 8 hex digits of its hash, or
-/// `unrecorded` for cells stored before cells recorded their path.
-pub fn path_tag(path: Option<&NumericPath>) -> String {
-    match path {
-        Some(p) => format!("{:08x}", name_key(&p.to_string()) as u32),
-        None => "unrecorded".into(),
-    }
-}
-
-/// The file name of cell `key` computed on `path`.
-pub fn cell_file_name(key: &str, path: Option<&NumericPath>) -> String {
-    format!("{key}-{}.json", path_tag(path))
 }
 
 /// The stored form of a finished cell.
