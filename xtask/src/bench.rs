@@ -173,12 +173,10 @@ fn pg() -> Result<()> {
     for particles in [1usize, 16] {
         let mut p = stein_pg::A2cParams::default();
         p.run.num_particles = particles;
-        let p = p
-            .check()
-            .map_err(|e| SweepError::Library(format!("stein-pg: {e}")))?;
+        let p = p.check().map_err(SweepError::library("stein-pg"))?;
         let steps = 50_000 * particles.min(4);
         let r = stein_pg::train_a2c("CartPole-v1", &p, 0, steps, None)
-            .map_err(|e| SweepError::Library(format!("stein-pg: {e}")))?;
+            .map_err(SweepError::library("stein-pg"))?;
         let line = json!({
             "bench": "a2c_cartpole",
             "particles": particles,
@@ -198,7 +196,7 @@ fn pg() -> Result<()> {
 /// warm-up, for the paper's 16 agents and then 2 to 64.
 fn svpg(args: &BenchArgs) -> Result<()> {
     use stein_svpg::{StepTimes, Svpg, SvpgParams};
-    let svpg_err = |e: stein_svpg::SvpgError| SweepError::Library(format!("stein-svpg: {e}"));
+    let svpg_err = SweepError::library::<stein_svpg::SvpgError>("stein-svpg");
     let threads = rayon::current_num_threads();
     let sweep = args.agents.clone().unwrap_or(vec![16, 2, 4, 8, 32, 64]);
     for agents in sweep {
@@ -212,7 +210,7 @@ fn svpg(args: &BenchArgs) -> Result<()> {
         .map_err(svpg_err)?;
         let est = stein_pg::A2cParams::default()
             .check()
-            .map_err(|e| SweepError::Library(format!("stein-pg: {e}")))?;
+            .map_err(SweepError::library("stein-pg"))?;
         let mut run = Svpg::new("RllabCartpoleSwingup-v0", &params, est, 0).map_err(svpg_err)?;
         run.step().map_err(svpg_err)?;
         let repeats = if agents >= 32 { 2 } else { 3 };

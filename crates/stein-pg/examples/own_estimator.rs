@@ -54,7 +54,7 @@ impl GridExperiment for RankVsA2c {
         Ok(vec![run("a2c"), run("rank-a2c")])
     }
     fn cell(&self, run: &Run, seed: u64, _rng: &mut ChaCha8Rng) -> Result<f64> {
-        let lib = |e: stein_pg::PgError| SweepError::Library(format!("stein-pg: {e}"));
+        let lib = SweepError::library::<stein_pg::PgError>("stein-pg");
         let a2c = A2cParams::default().check().map_err(lib)?;
         let (params, env) = (&a2c.get().run, "CartPole-v1");
         let report = match run.estimator {

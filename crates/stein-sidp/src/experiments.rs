@@ -62,12 +62,6 @@ pub fn experiments() -> Vec<Experiment> {
     ]
 }
 
-/// A library's error (exit 1): these come from the crates, not from the
-/// command line.
-fn err<E: std::fmt::Display>(what: &'static str) -> impl Fn(E) -> SweepError {
-    move |e| SweepError::Library(format!("{what}: {e}"))
-}
-
 // ---------------------------------------------------------------- episodic
 
 /// An episodic task: how to build its training env and which dense env
@@ -109,9 +103,9 @@ fn train_env(task: &Task, copies: usize) -> Result<VecEnv> {
         VecEnv::from_fn(copies, |_| {
             Ok(Box::new(EpisodicReward::new(registry::make(task.train)?)) as Box<dyn Env>)
         })
-        .map_err(err("stein-envs"))
+        .map_err(SweepError::library("stein-envs"))
     } else {
-        VecEnv::make(task.train, copies).map_err(err("stein-envs"))
+        VecEnv::make(task.train, copies).map_err(SweepError::library("stein-envs"))
     }
 }
 
@@ -132,7 +126,9 @@ struct EpisodicScale {
 fn episodic_cell(task: &Task, method: &str, seed: u64, s: &EpisodicScale) -> Result<EpisodicCell> {
     let (agent, episodes): (Agent, Vec<EpisodeEnd>) = match method {
         "ppo" => {
-            let est = presets::ppo(&s.size).check().map_err(err("stein-pg"))?;
+            let est = presets::ppo(&s.size)
+                .check()
+                .map_err(SweepError::library("stein-pg"))?;
             let r = stein_pg::train_on(
                 train_env(task, 1)?,
                 task.train,
@@ -142,26 +138,27 @@ fn episodic_cell(task: &Task, method: &str, seed: u64, s: &EpisodicScale) -> Res
                 s.steps,
                 None,
             )
-            .map_err(err("stein-pg"))?;
+            .map_err(SweepError::library("stein-pg"))?;
             (r.agent, r.episodes)
         }
         "ppo_si" => {
             let params = presets::ppo_si(&s.size)
                 .check()
-                .map_err(err("stein-sidp"))?;
+                .map_err(SweepError::library("stein-sidp"))?;
             let mut si = SelfImitation::on_vec_env(train_env(task, 1)?, &params, seed)
-                .map_err(err("stein-sidp"))?;
-            si.run(s.steps).map_err(err("stein-sidp"))?;
+                .map_err(SweepError::library("stein-sidp"))?;
+            si.run(s.steps).map_err(SweepError::library("stein-sidp"))?;
             (si.agent().clone(), si.episodes().to_vec())
         }
         _ => {
             let params = presets::a2c_sil(&s.size)
                 .check()
-                .map_err(err("stein-sidp"))?;
+                .map_err(SweepError::library("stein-sidp"))?;
             let copies = params.get().a2c.run.num_envs;
             let mut sil = Sil::on_vec_env(train_env(task, copies)?, &params, seed)
-                .map_err(err("stein-sidp"))?;
-            sil.run(s.steps).map_err(err("stein-sidp"))?;
+                .map_err(SweepError::library("stein-sidp"))?;
+            sil.run(s.steps)
+                .map_err(SweepError::library("stein-sidp"))?;
             (sil.agent().clone(), sil.episodes().to_vec())
         }
     };
@@ -172,7 +169,7 @@ fn episodic_cell(task: &Task, method: &str, seed: u64, s: &EpisodicScale) -> Res
         stein_envs::evaluation_seed(seed, 1),
         true,
     )
-    .map_err(err("stein-pg"))?;
+    .map_err(SweepError::library("stein-pg"))?;
     Ok(EpisodicCell {
         final_return: eval.iter().sum::<f64>() / eval.len().max(1) as f64,
         curve: stein_pg::binned_returns(
@@ -398,7 +395,7 @@ fn train_traced<E: stein_pg::PolicyGradient, R: stein_svpg::Repulsion>(
     let mut routes = vec![String::new(); svpg.agent().n()];
     let mut kernel = Vec::new();
     for it in 0..iterations {
-        let stats = svpg.step().map_err(err("stein-svpg"))?;
+        let stats = svpg.step().map_err(SweepError::library("stein-svpg"))?;
         if (it + 1) % TRACE_EVERY == 0 {
             for (r, q) in routes.iter_mut().zip(maze_paths(svpg.agent(), path_seed)?) {
                 r.push(route_char(&q));
@@ -426,10 +423,13 @@ fn maze_paths(agent: &Agent, seed: u64) -> Result<Vec<Vec<[f64; 2]>>> {
     let mut envs: Vec<Box<dyn Env>> = (0..n)
         .map(|_| registry::make(MAZE))
         .collect::<std::result::Result<_, _>>()
-        .map_err(err("stein-envs"))?;
+        .map_err(SweepError::library("stein-envs"))?;
     let mut obs = Vec::with_capacity(2 * n);
     for e in &mut envs {
-        obs.extend(e.reset(Some(seed)).map_err(err("stein-envs"))?);
+        obs.extend(
+            e.reset(Some(seed))
+                .map_err(SweepError::library("stein-envs"))?,
+        );
     }
     let mut paths: Vec<Vec<[f64; 2]>> = (0..n)
         .map(|i| vec![[obs[2 * i] as f64, obs[2 * i + 1] as f64]])
@@ -437,8 +437,11 @@ fn maze_paths(agent: &Agent, seed: u64) -> Result<Vec<Vec<[f64; 2]>>> {
     let mut done = vec![false; n];
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
     while done.iter().any(|d| !d) {
-        let x = Tensor::from_slice(&obs, (n, 1, 2), &Device::Cpu).map_err(err("candle"))?;
-        let (a, _) = agent.act(&x, &mut rng, true).map_err(err("stein-pg"))?;
+        let x = Tensor::from_slice(&obs, (n, 1, 2), &Device::Cpu)
+            .map_err(SweepError::library("candle"))?;
+        let (a, _) = agent
+            .act(&x, &mut rng, true)
+            .map_err(SweepError::library("stein-pg"))?;
         for i in 0..n {
             if done[i] {
                 continue;
@@ -446,7 +449,7 @@ fn maze_paths(agent: &Agent, seed: u64) -> Result<Vec<Vec<[f64; 2]>>> {
             let act = [a[2 * i].clamp(-1.0, 1.0), a[2 * i + 1].clamp(-1.0, 1.0)];
             let t = envs[i]
                 .step(Action::Continuous(&act))
-                .map_err(err("stein-envs"))?;
+                .map_err(SweepError::library("stein-envs"))?;
             obs[2 * i] = t.obs[0];
             obs[2 * i + 1] = t.obs[1];
             paths[i].push([t.obs[0] as f64, t.obs[1] as f64]);
@@ -524,10 +527,10 @@ fn maze_cell(seed: u64, rng: &mut rand_chacha::ChaCha8Rng, s: &MazeScale) -> Res
         ..Default::default()
     }
     .check()
-    .map_err(err("stein-pg"))?;
+    .map_err(SweepError::library("stein-pg"))?;
     for method in MAZE_METHODS {
         let p = maze_params(method, s);
-        let params = p.check().map_err(err("stein-svpg"))?;
+        let params = p.check().map_err(SweepError::library("stein-svpg"))?;
         let path_seed = 7_000 + seed;
         let (trace, agent) = if method == "svpg_js" {
             let js = JsParams {
@@ -541,7 +544,7 @@ fn maze_cell(seed: u64, rng: &mut rand_chacha::ChaCha8Rng, s: &MazeScale) -> Res
                 ..Default::default()
             }
             .check()
-            .map_err(err("stein-sidp"))?;
+            .map_err(SweepError::library("stein-sidp"))?;
             let rep = JsRepulsion::new(
                 &js,
                 &p.agent,
@@ -550,17 +553,17 @@ fn maze_cell(seed: u64, rng: &mut rand_chacha::ChaCha8Rng, s: &MazeScale) -> Res
                 s.particles,
                 seed,
             )
-            .map_err(err("stein-sidp"))?;
+            .map_err(SweepError::library("stein-sidp"))?;
             let mut svpg = Svpg::with_repulsion(MAZE, &params, ppo.clone(), rep, seed)
-                .map_err(err("stein-svpg"))?;
+                .map_err(SweepError::library("stein-svpg"))?;
             shared_init(svpg.agent(), init_seed, jitter_seed)?;
             (
                 train_traced(&mut svpg, s.iterations, path_seed)?,
                 svpg.agent().clone(),
             )
         } else {
-            let mut svpg =
-                Svpg::new(MAZE, &params, ppo.clone(), seed).map_err(err("stein-svpg"))?;
+            let mut svpg = Svpg::new(MAZE, &params, ppo.clone(), seed)
+                .map_err(SweepError::library("stein-svpg"))?;
             shared_init(svpg.agent(), init_seed, jitter_seed)?;
             (
                 train_traced(&mut svpg, s.iterations, path_seed)?,
@@ -602,10 +605,10 @@ fn shared_init(agent: &Agent, init_seed: u64, jitter_seed: u64) -> Result<()> {
     let actor = &agent.actor;
     let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(init_seed);
     let fresh = stein_nn::Ensemble::new(actor.spec().clone(), 1, &mut r, actor.device())
-        .map_err(err("stein-nn"))?;
-    let base = fresh.particle(0).map_err(err("stein-nn"))?;
+        .map_err(SweepError::library("stein-nn"))?;
+    let base = fresh.particle(0).map_err(SweepError::library("stein-nn"))?;
     let mut j = rand_chacha::ChaCha8Rng::seed_from_u64(jitter_seed);
-    let normal = rand_distr::Normal::new(0.0f32, 1e-3).map_err(err("rand"))?;
+    let normal = rand_distr::Normal::new(0.0f32, 1e-3).map_err(SweepError::library("rand"))?;
     let mut flat = Vec::with_capacity(base.len() * actor.n());
     for _ in 0..actor.n() {
         flat.extend(
@@ -613,7 +616,9 @@ fn shared_init(agent: &Agent, init_seed: u64, jitter_seed: u64) -> Result<()> {
                 .map(|v| v + rand_distr::Distribution::sample(&normal, &mut j)),
         );
     }
-    actor.set_flat(&flat).map_err(err("stein-nn"))
+    actor
+        .set_flat(&flat)
+        .map_err(SweepError::library("stein-nn"))
 }
 
 fn maze(ctx: &RunCtx) -> Result<Outcome> {

@@ -43,6 +43,12 @@ pub enum SweepError {
 }
 
 impl SweepError {
+    /// A library crate's error as [`SweepError::Library`], prefixed with the
+    /// crate's name: `.map_err(SweepError::library("stein-nn"))`.
+    pub fn library<E: std::fmt::Display>(what: &'static str) -> impl Fn(E) -> SweepError + Copy {
+        move |e| SweepError::Library(format!("{what}: {e}"))
+    }
+
     /// The process exit code for this error.
     pub fn exit_code(&self) -> i32 {
         match self {

@@ -430,7 +430,7 @@ impl Sampler {
                 Init::KaimingUniform { gain: out_gain },
             );
         let net = stein_nn::Ensemble::new(spec, 1, rng, &Device::Cpu)
-            .map_err(|e| SweepError::Library(format!("stein-nn: {e}")))?;
+            .map_err(SweepError::library("stein-nn"))?;
         Ok(Sampler { net, skip })
     }
 
@@ -439,7 +439,7 @@ impl Sampler {
         let h = self
             .net
             .forward_shared(xi)
-            .map_err(|e| SweepError::Library(format!("stein-nn: {e}")))?
+            .map_err(SweepError::library("stein-nn"))?
             .squeeze(0)?;
         Ok((h + xi.affine(self.skip, 0.0)?)?)
     }

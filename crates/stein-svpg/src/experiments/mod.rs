@@ -67,8 +67,8 @@ struct Task {
 impl Task {
     /// The env's time limit, from stein-envs' registry.
     fn horizon(self) -> Result<usize> {
-        let spec = stein_envs::registry::spec(self.env)
-            .map_err(|e| SweepError::Library(format!("stein-envs: {e}")))?;
+        let spec =
+            stein_envs::registry::spec(self.env).map_err(SweepError::library("stein-envs"))?;
         spec.max_episode_steps.ok_or_else(|| {
             SweepError::Library(format!("{}: registered without a time limit", self.env))
         })
