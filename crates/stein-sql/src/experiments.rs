@@ -1,16 +1,19 @@
-//! Soft Q-learning family (stein-sql; Haarnoja et al. 2017, arXiv 1702.08165):
-//! the multigoal figure against DDPG, Pendulum-v1 and the rapier swimmer.
+//! Soft Q-learning family (stein-sql): soft Q-learning (Haarnoja et al. 2017,
+//! arXiv 1702.08165), soft actor-critic (Haarnoja et al. 2018, arXiv
+//! 1812.05905) and DDPG (Lillicrap et al. 2016) on the same tasks, budgets and
+//! seeds: the multigoal figure, Pendulum-v1 and the rapier swimmer.
 
 use crate::presets::{self, Size};
 use crate::{
-    evaluate, train, Ddpg, DdpgParams, EvalOptions, Learner, RunConfig, Sql, SqlParams, TrainReport,
+    evaluate, train, Ddpg, DdpgParams, EvalOptions, Learner, RunConfig, Sac, SacParams, Sql,
+    SqlParams, TrainReport,
 };
 use candle_core::Device;
 use plotters::prelude::*;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use stein_envs::tasks::multigoal::{goal_at, goal_cost, GOALS};
-use stein_sweep::plot::{draw_axes, png};
+use stein_sweep::plot::{curve_panels, draw_axes, png, Curve};
 use stein_sweep::{Experiment, Metric, Outcome, Table};
 use stein_sweep::{Profile, RunCtx};
 use stein_sweep::{Result, SweepError};
@@ -20,20 +23,20 @@ pub fn experiments() -> Vec<Experiment> {
     vec![
         Experiment {
             name: "sql-multigoal",
-            description: "Soft Q-learning (amortized SVGD sampler) and DDPG on the multigoal task; 10 evaluation rollouts from the origin",
+            description: "Soft Q-learning (amortized SVGD sampler), DDPG and SAC on the multigoal task; 10 evaluation rollouts from the origin",
             paper: "Haarnoja et al. 2017, Fig. 1: SQL's rollouts reach all four goals, DDPG commits to one",
             run: multigoal,
         },
         Experiment {
             name: "sql-pendulum",
-            description: "Soft Q-learning on Pendulum-v1, 30,000 environment steps",
+            description: "Soft Q-learning, DDPG and SAC on Pendulum-v1, 30,000 environment steps each, beside Stable-Baselines3's SAC",
             paper: "Pendulum-v1 counts as solved around -200 (off-policy methods within tens of thousands of steps); the SQL paper has no Pendulum result",
             run: pendulum,
         },
         Experiment {
             name: "sql-swimmer",
-            description: "Soft Q-learning on the rapier swimmer (Swimmer2d-v0): forward progress per 1000-step episode",
-            paper: "Haarnoja et al. 2017, swimmer: every SQL run swims forward (no table)",
+            description: "Soft Q-learning, DDPG and SAC on the rapier swimmer (Swimmer2d-v0): forward progress per 1000-step episode",
+            paper: "Haarnoja et al. 2017, swimmer: every SQL run swims forward, DDPG in 80% of runs (no table)",
             run: swimmer,
         },
     ]
@@ -43,18 +46,179 @@ fn sql_err(e: crate::SqlError) -> SweepError {
     SweepError::Library(format!("stein-sql: {e}"))
 }
 
-/// Builds the learner for `env` from the cell's RNG and trains it.
-fn run_sql(
-    params: &SqlParams,
-    cfg: &RunConfig,
-    rng: &mut ChaCha8Rng,
-) -> Result<(Sql, TrainReport)> {
-    let env = stein_envs::registry::make(&cfg.env).map_err(|e| sql_err(e.into()))?;
-    let (obs, act) = crate::env_dims(env.as_ref()).map_err(sql_err)?;
-    let valid = params.check().map_err(sql_err)?;
-    let mut sql = Sql::new(obs, act, &valid, rng, &Device::Cpu).map_err(sql_err)?;
-    let report = train(&mut sql, cfg, rng).map_err(sql_err)?;
-    Ok((sql, report))
+// ---------------------------------------------------------------- the learners
+
+/// What the comparisons ask of a trained learner beyond [`Learner`].
+trait Compared: Learner {
+    /// The critic whose `Q` the multigoal panels draw (SAC: the first of two).
+    fn panel_critic(&self) -> &crate::Critic;
+    /// The actions the multigoal panels show at state `s`: [`Q_SAMPLES`]
+    /// samples of a stochastic policy, DDPG's one `mu(s)`.
+    fn panel_actions(&self, s: &[f32], rng: &mut ChaCha8Rng) -> crate::Result<Vec<f32>>;
+}
+
+impl Compared for Sql {
+    fn panel_critic(&self) -> &crate::Critic {
+        self.critic()
+    }
+    fn panel_actions(&self, s: &[f32], rng: &mut ChaCha8Rng) -> crate::Result<Vec<f32>> {
+        self.sample_actions(s, Q_SAMPLES, rng)
+    }
+}
+
+impl Compared for Ddpg {
+    fn panel_critic(&self) -> &crate::Critic {
+        self.critic()
+    }
+    fn panel_actions(&self, s: &[f32], rng: &mut ChaCha8Rng) -> crate::Result<Vec<f32>> {
+        self.action(s, false, rng)
+    }
+}
+
+impl Compared for Sac {
+    fn panel_critic(&self) -> &crate::Critic {
+        &self.critics()[0]
+    }
+    fn panel_actions(&self, s: &[f32], rng: &mut ChaCha8Rng) -> crate::Result<Vec<f32>> {
+        let mut out = Vec::new();
+        for _ in 0..Q_SAMPLES {
+            out.extend(self.action(s, false, rng)?);
+        }
+        Ok(out)
+    }
+}
+
+/// SAC whose evaluation rollouts sample its policy instead of acting with
+/// `tanh(mu(s))`: on multigoal the question is which goals the
+/// maximum-entropy policy itself reaches, as soft Q-learning's rollouts sample
+/// its sampler.
+struct SampledSac(Sac);
+
+impl Learner for SampledSac {
+    fn q_params(&self) -> &crate::QParams {
+        self.0.q_params()
+    }
+    fn dims(&self) -> (usize, usize) {
+        self.0.dims()
+    }
+    fn explore(&self, obs: &[f32], rng: &mut ChaCha8Rng) -> crate::Result<Vec<f32>> {
+        self.0.explore(obs, rng)
+    }
+    fn evaluation_action(&self, obs: &[f32], rng: &mut ChaCha8Rng) -> crate::Result<Vec<f32>> {
+        self.0.explore(obs, rng)
+    }
+    fn learn(
+        &mut self,
+        batch: &stein_nn::ReplaySample,
+        rng: &mut ChaCha8Rng,
+    ) -> crate::Result<Vec<(&'static str, f64)>> {
+        self.0.learn(batch, rng)
+    }
+    fn save(&self, ck: &mut stein_nn::Checkpoint) -> crate::Result<()> {
+        Learner::save(&self.0, ck)
+    }
+    fn restore(&mut self, ck: &stein_nn::Checkpoint) -> crate::Result<()> {
+        Learner::restore(&mut self.0, ck)
+    }
+}
+
+impl Compared for SampledSac {
+    fn panel_critic(&self) -> &crate::Critic {
+        self.0.panel_critic()
+    }
+    fn panel_actions(&self, s: &[f32], rng: &mut ChaCha8Rng) -> crate::Result<Vec<f32>> {
+        self.0.panel_actions(s, rng)
+    }
+}
+
+/// How SAC acts in evaluation rollouts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum SacEvaluation {
+    /// `tanh(mu(s))`, as Stable-Baselines3's `deterministic=True`.
+    Mean,
+    /// Samples of the policy ([`SampledSac`]).
+    Sampled,
+}
+
+/// One of the three learners with its settings for a task.
+#[derive(Debug, Clone)]
+enum Recipe {
+    Sql(SqlParams),
+    Ddpg(DdpgParams),
+    Sac(SacParams, SacEvaluation),
+}
+
+impl Recipe {
+    /// The name in cell configs and metric keys.
+    fn key(&self) -> &'static str {
+        match self {
+            Recipe::Sql(_) => "sql",
+            Recipe::Ddpg(_) => "ddpg",
+            Recipe::Sac(..) => "sac",
+        }
+    }
+
+    /// The name in notes and plots.
+    fn label(&self) -> &'static str {
+        match self {
+            Recipe::Sql(_) => "SQL",
+            Recipe::Ddpg(_) => "DDPG",
+            Recipe::Sac(..) => "SAC",
+        }
+    }
+
+    /// The settings as they enter a cell's config: the params have no serde
+    /// form, so their `Debug` text.
+    fn settings(&self) -> String {
+        match self {
+            Recipe::Sql(p) => format!("{p:?}"),
+            Recipe::Ddpg(p) => format!("{p:?}"),
+            Recipe::Sac(p, SacEvaluation::Mean) => format!("{p:?}"),
+            Recipe::Sac(p, SacEvaluation::Sampled) => {
+                format!("{p:?}, evaluation samples the policy")
+            }
+        }
+    }
+
+    /// A learner for `cfg.env` drawn from `rng`, trained on `cfg`.
+    fn train(
+        &self,
+        cfg: &RunConfig,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<(Box<dyn Compared>, TrainReport)> {
+        let env = stein_envs::registry::make(&cfg.env).map_err(|e| sql_err(e.into()))?;
+        let (obs, act) = crate::env_dims(env.as_ref()).map_err(sql_err)?;
+        let device = &Device::Cpu;
+        let mut learner: Box<dyn Compared> = match self {
+            Recipe::Sql(p) => {
+                let valid = p.check().map_err(sql_err)?;
+                Box::new(Sql::new(obs, act, &valid, rng, device).map_err(sql_err)?)
+            }
+            Recipe::Ddpg(p) => {
+                let valid = p.check().map_err(sql_err)?;
+                Box::new(Ddpg::new(obs, act, &valid, rng, device).map_err(sql_err)?)
+            }
+            Recipe::Sac(p, evaluation) => {
+                let valid = p.check().map_err(sql_err)?;
+                let sac = Sac::new(obs, act, &valid, rng, device).map_err(sql_err)?;
+                match evaluation {
+                    SacEvaluation::Mean => Box::new(sac),
+                    SacEvaluation::Sampled => Box::new(SampledSac(sac)),
+                }
+            }
+        };
+        let report = train(learner.as_mut(), cfg, rng).map_err(sql_err)?;
+        Ok((learner, report))
+    }
+}
+
+/// A metric key for `recipe`: soft Q-learning's keys predate the other
+/// learners and stay bare, the others' carry the learner's name.
+fn metric_key(recipe: &Recipe, name: &str) -> String {
+    match recipe {
+        Recipe::Sql(_) => name.to_string(),
+        _ => format!("{}_{name}", recipe.key()),
+    }
 }
 
 // ---------------------------------------------------------------- multigoal
@@ -94,7 +258,11 @@ const SHARE_ROLLOUTS: usize = 200;
 
 /// The shares of `SHARE_ROLLOUTS` evaluation rollouts (the final evaluation's
 /// protocol, on other reset seeds) that end at each goal, and the timeouts.
-fn goal_shares<L: Learner>(learner: &L, seed: u64, rng: &mut ChaCha8Rng) -> Result<[f64; 5]> {
+fn goal_shares<L: Learner + ?Sized>(
+    learner: &L,
+    seed: u64,
+    rng: &mut ChaCha8Rng,
+) -> Result<[f64; 5]> {
     let mut opts = multigoal_config(1, seed).eval;
     opts.episodes = SHARE_ROLLOUTS;
     // Resets of their own: the final evaluation's seeds moved two evaluation
@@ -194,36 +362,30 @@ fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
     let steps = ctx.profile.pick(8000usize, 20_000);
     let size = ctx.profile.pick(Size::Small, Size::Paper);
     let sql = presets::multigoal(size, steps);
-    let ddpg = presets::multigoal_ddpg(&sql);
-    ctx.progress.set_length(2 * seeds.len() as u64);
-
-    // The learners' params have no serde form: they enter as their Debug text.
-    let sql_config =
-        serde_json::json!({"learner": "sql", "params": format!("{sql:?}"), "steps": steps});
-    let sql_cells = ctx.over_seeds_in(&seeds, &sql_config, |seed, rng| {
-        let cfg = multigoal_config(steps, seed);
-        let (learner, report) = run_sql(&sql, &cfg, rng)?;
-        let shares = goal_shares(&learner, seed, rng)?;
-        let cell = goal_cell(learner.critic(), &report, shares, |s| {
-            learner.sample_actions(s, Q_SAMPLES, rng).map_err(sql_err)
-        })?;
-        ctx.progress.inc(1);
-        Ok(cell)
-    })?;
-    let ddpg_config =
-        serde_json::json!({"learner": "ddpg", "params": format!("{ddpg:?}"), "steps": steps});
-    let ddpg_cells = ctx.over_seeds_in(&seeds, &ddpg_config, |seed, rng| {
-        let cfg = multigoal_config(steps, seed);
-        let valid = ddpg.check().map_err(sql_err)?;
-        let mut learner = Ddpg::new(2, 2, &valid, rng, &Device::Cpu).map_err(sql_err)?;
-        let report = train(&mut learner, &cfg, rng).map_err(sql_err)?;
-        let shares = goal_shares(&learner, seed, rng)?;
-        let cell = goal_cell(learner.critic(), &report, shares, |s| {
-            learner.action(s, false, rng).map_err(sql_err)
-        })?;
-        ctx.progress.inc(1);
-        Ok(cell)
-    })?;
+    // metrics.csv's method column: the index in this list.
+    let recipes = [
+        Recipe::Sql(sql.clone()),
+        Recipe::Ddpg(presets::ddpg_beside(&sql)),
+        Recipe::Sac(presets::sac_beside(&sql), SacEvaluation::Sampled),
+    ];
+    ctx.progress
+        .set_length((recipes.len() * seeds.len()) as u64);
+    let mut all_cells = Vec::new();
+    for recipe in &recipes {
+        let config = serde_json::json!({
+            "learner": recipe.key(), "params": recipe.settings(), "steps": steps,
+        });
+        all_cells.push(ctx.over_seeds_in(&seeds, &config, |seed, rng| {
+            let cfg = multigoal_config(steps, seed);
+            let (learner, report) = recipe.train(&cfg, rng)?;
+            let shares = goal_shares(learner.as_ref(), seed, rng)?;
+            let cell = goal_cell(learner.panel_critic(), &report, shares, |s| {
+                learner.panel_actions(s, rng).map_err(sql_err)
+            })?;
+            ctx.progress.inc(1);
+            Ok(cell)
+        })?);
+    }
 
     let mut table = Table::new(&[
         "method",
@@ -241,7 +403,7 @@ fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
         "share_timeout",
         "expected_goals",
     ]);
-    for (m, cells) in [&sql_cells, &ddpg_cells].iter().enumerate() {
+    for (m, cells) in all_cells.iter().enumerate() {
         for (seed, c) in seeds.iter().zip(cells.iter()) {
             let mut row = vec![m as f64, seed as f64, c.goals_reached as f64];
             row.extend(c.goal_counts.iter().map(|v| *v as f64));
@@ -251,62 +413,56 @@ fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
             table.push(row);
         }
     }
-    let goals = |cells: &[GoalCell]| {
-        cells
-            .iter()
-            .map(|c| c.goals_reached as f64)
-            .collect::<Vec<_>>()
-    };
-    let returns = |cells: &[GoalCell]| cells.iter().map(|c| c.mean_return).collect::<Vec<_>>();
     let mut out = Outcome {
         table,
         ..Default::default()
     };
-    out.metrics.push(
-        Metric::over_seeds(
-            "goals_reached",
-            &goals(&sql_cells),
-            "SQL: distinct goals reached by 10 evaluation rollouts from the origin (stochastic policy), mean over seeds",
-        )
-        .paper(4.0)
-        .at_least(
-            3.5,
-            "Haarnoja et al. 2017, Fig. 1: soft Q-learning's rollouts reach all four goals",
-        ),
-    );
-    out.metrics.push(
-        Metric::over_seeds(
-            "ddpg_goals_reached",
-            &goals(&ddpg_cells),
-            "DDPG: distinct goals reached by 10 evaluation rollouts from the origin (deterministic actor), mean over seeds",
-        )
-        .paper(1.0)
-        .at_most(
-            1.5,
-            "Haarnoja et al. 2017, Fig. 1: DDPG commits to one goal",
-        ),
-    );
-    let expected = |cells: &[GoalCell]| {
-        cells
-            .iter()
-            .map(|c| expected_goals(&c.goal_shares, EVAL_ROLLOUTS))
-            .collect::<Vec<_>>()
-    };
     let even = expected_goals(&[0.25, 0.25, 0.25, 0.25, 0.0], EVAL_ROLLOUTS);
-    for (name, cells, who) in [
-        ("sql_expected_goals", &sql_cells, "SQL"),
-        ("ddpg_expected_goals", &ddpg_cells, "DDPG"),
-    ] {
-        let about = format!(
-            "{who}: the expected number of distinct goals {EVAL_ROLLOUTS} rollouts reach, sum_g 1 - (1 - p_g)^{EVAL_ROLLOUTS} \
-             with p_g the share of {SHARE_ROLLOUTS} further rollouts (same protocol, other reset seeds) ending at goal g; the \
-             goals_reached count without its draw-to-draw noise (a perfectly even split with no timeouts gives {even:.3}), \
-             mean over seeds"
+    for (recipe, cells) in recipes.iter().zip(&all_cells) {
+        let who = recipe.label();
+        let of = |f: &dyn Fn(&GoalCell) -> f64| cells.iter().map(f).collect::<Vec<_>>();
+        let goals = Metric::over_seeds(
+            &metric_key(recipe, "goals_reached"),
+            &of(&|c| c.goals_reached as f64),
+            &format!(
+                "{who}: distinct goals reached by {EVAL_ROLLOUTS} evaluation rollouts from the origin ({}), mean over seeds",
+                match recipe {
+                    Recipe::Ddpg(_) => "deterministic actor",
+                    _ => "sampled policy",
+                }
+            ),
         );
-        out.metrics
-            .push(Metric::over_seeds(name, &expected(cells), &about));
+        out.metrics.push(match recipe {
+            Recipe::Sql(_) => goals.paper(4.0).at_least(
+                3.5,
+                "Haarnoja et al. 2017, Fig. 1: soft Q-learning's rollouts reach all four goals",
+            ),
+            Recipe::Ddpg(_) => goals.paper(1.0).at_most(
+                1.5,
+                "Haarnoja et al. 2017, Fig. 1: DDPG commits to one goal",
+            ),
+            // Neither SAC paper runs this task: no claim to hold it to.
+            Recipe::Sac(..) => goals,
+        });
+        out.metrics.push(Metric::over_seeds(
+            &format!("{}_expected_goals", recipe.key()),
+            &of(&|c| expected_goals(&c.goal_shares, EVAL_ROLLOUTS)),
+            &format!(
+                "{who}: the expected number of distinct goals {EVAL_ROLLOUTS} rollouts reach, sum_g 1 - (1 - p_g)^{EVAL_ROLLOUTS} \
+                 with p_g the share of {SHARE_ROLLOUTS} further rollouts (same protocol, other reset seeds) ending at goal g; the \
+                 goals_reached count without its draw-to-draw noise (a perfectly even split with no timeouts gives {even:.3}), \
+                 mean over seeds"
+            ),
+        ));
+        out.metrics.push(Metric::over_seeds(
+            &format!("{}_eval_return", recipe.key()),
+            &of(&|c| c.mean_return),
+            &format!(
+                "{who}: mean return of the {EVAL_ROLLOUTS} evaluation rollouts, mean over seeds"
+            ),
+        ));
     }
-    for (who, cells) in [("SQL", &sql_cells), ("DDPG", &ddpg_cells)] {
+    for (recipe, cells) in recipes.iter().zip(&all_cells) {
         for (seed, c) in seeds.iter().zip(cells.iter()) {
             let pct: Vec<String> = c
                 .goal_shares
@@ -314,8 +470,9 @@ fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
                 .map(|p| format!("{:.0}", 100.0 * p))
                 .collect();
             out.notes.push(format!(
-                "seed {seed}, {who}: goals of the {EVAL_ROLLOUTS} rollouts {:?} ({} reached); % of {SHARE_ROLLOUTS} rollouts \
+                "seed {seed}, {}: goals of the {EVAL_ROLLOUTS} rollouts {:?} ({} reached); % of {SHARE_ROLLOUTS} rollouts \
                  per goal (5, 0) (-5, 0) (0, 5) (0, -5) and timed out: {}; expected goals in {EVAL_ROLLOUTS}: {:.2}",
+                recipe.label(),
                 c.goal_counts,
                 c.goals_reached,
                 pct.join(" / "),
@@ -323,16 +480,6 @@ fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
             ));
         }
     }
-    out.metrics.push(Metric::over_seeds(
-        "sql_eval_return",
-        &returns(&sql_cells),
-        "SQL: mean return of the 10 evaluation rollouts, mean over seeds",
-    ));
-    out.metrics.push(Metric::over_seeds(
-        "ddpg_eval_return",
-        &returns(&ddpg_cells),
-        "DDPG: mean return of the 10 evaluation rollouts, mean over seeds",
-    ));
     out.config("seeds", seeds.len());
     out.notes.push(format!(
         "{} seeds: the thresholds are means over 5, so the quick profile runs 5 (0 to 4) unless --seeds asks for seeds other than the default 0 to 2.",
@@ -347,11 +494,20 @@ fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
     out.config("q_lr", sql.q.q_adam.lr);
     out.config("policy_lr", sql.policy_adam.lr);
     out.config("target_update", format!("{:?}", sql.q.target_update));
-    out.config("ddpg_exploration_std", ddpg.exploration_std);
-    out.config("ddpg_target_update", format!("{:?}", ddpg.q.target_update));
+    if let Recipe::Ddpg(ddpg) = &recipes[1] {
+        out.config("ddpg_exploration_std", ddpg.exploration_std);
+        out.config("ddpg_target_update", format!("{:?}", ddpg.q.target_update));
+    }
+    if let Recipe::Sac(sac, _) = &recipes[2] {
+        out.config("sac_lr", sac.q.q_adam.lr);
+        out.config("sac_target_update", format!("{:?}", sac.q.target_update));
+    }
     out.notes.push(format!(
         "Preset: SqlParams::paper().multigoal() (hidden {:?}, batch {}, reward scale {}, training from step {}){}; \
-         DDPG shares the Q network, buffer, batch and update schedule (DdpgParams::sharing), with its own Polyak targets (tau 0.001, Lillicrap et al.). metrics.csv: method 0 = SQL, 1 = DDPG.",
+         DDPG shares the Q network, buffer, batch and update schedule (DdpgParams::sharing), with its own Polyak targets \
+         (tau 0.001, Lillicrap et al.); SAC shares them too (presets::sac_beside) with its own rules: twin critics, \
+         Polyak targets at tau 0.005, Adam at 3e-4, reward scale 1 and the temperature learned towards -|A| = -2 \
+         (Haarnoja et al. 2018, Table 1); SAC's evaluation rollouts sample its policy, as SQL's sample its sampler. metrics.csv: method 0 = SQL, 1 = DDPG, 2 = SAC.",
         sql.q.hidden,
         sql.q.batch_size,
         sql.q.reward_scale,
@@ -365,18 +521,23 @@ fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
             String::new()
         }
     ));
-    if let (Some(s), Some(d)) = (sql_cells.first(), ddpg_cells.first()) {
+    let first: Vec<(&GoalCell, &str)> = recipes
+        .iter()
+        .zip(&all_cells)
+        .filter_map(|(r, cells)| cells.first().map(|c| (c, r.label())))
+        .collect();
+    if first.len() == recipes.len() {
         let file = "multigoal.png";
-        let text = multigoal_plot(&ctx.path(file), s, d)?;
+        let text = multigoal_plot(&ctx.path(file), &first)?;
         if !text {
             out.notes
                 .push("No usable font: multigoal.png has no labels.".into());
         }
         out.files.push(file.into());
         out.notes.push(format!(
-            "multigoal.png (seed {}): top row SQL, bottom row DDPG; left the 10 evaluation rollouts over the \
+            "multigoal.png (seed {}): one row per learner (SQL, DDPG, SAC); left the 10 evaluation rollouts over the \
              contour bands of -min_g ||s - g||^2, then Q(s, .) over [-1, 1]^2 at (-2.5, 0), (0, 0), (2.5, 2.5) \
-             with the policy's actions (white).",
+             (SAC: its first critic) with the policy's actions (white).",
             seeds.as_slice()[0]
         ));
     }
@@ -406,10 +567,12 @@ fn band_colour(t: f64) -> RGBColor {
     }
 }
 
-fn multigoal_plot(path: &std::path::Path, sql: &GoalCell, ddpg: &GoalCell) -> Result<bool> {
-    png(path, (1600, 800), |root, text| {
-        let rows = root.split_evenly((2, 4));
-        for (r, (cell, name)) in [(sql, "SQL"), (ddpg, "DDPG")].iter().enumerate() {
+/// One row of panels per `(cell, learner)`.
+fn multigoal_plot(path: &std::path::Path, learners: &[(&GoalCell, &str)]) -> Result<bool> {
+    let n = learners.len().max(1);
+    png(path, (1600, 400 * n as u32), |root, text| {
+        let rows = root.split_evenly((n, 4));
+        for (r, (cell, name)) in learners.iter().enumerate() {
             // Rollouts over the reward landscape.
             let area = &rows[4 * r];
             let mut b = ChartBuilder::on(area);
@@ -533,58 +696,250 @@ fn curve_cell(report: &TrainReport, progress: impl Fn(&crate::EvalEpisode) -> f6
     }
 }
 
+/// Stable-Baselines3's SAC on Pendulum-v1 at rl-zoo's settings, seeds 0 to 9
+/// (made by `scripts/sb3_sac_pendulum.py`; docs/stein-sql.md).
+const SB3_SAC_PENDULUM: &str = include_str!("../fixtures/sb3_sac_pendulum.json");
+
+#[derive(Deserialize)]
+struct Sb3Fixture {
+    runs: Vec<Sb3Run>,
+}
+
+#[derive(Deserialize)]
+struct Sb3Run {
+    seed: u64,
+    curve: Sb3Curve,
+}
+
+/// The deterministic evaluation every 2,000 steps: 10 episodes from the
+/// first 10 of the start states stein-envs' evaluation resets give the seed.
+#[derive(Deserialize)]
+struct Sb3Curve {
+    global_step: Vec<usize>,
+    eval_return: Vec<f64>,
+}
+
+/// The step where the reference's runs end (rl-zoo's budget).
+const SB3_STEPS: usize = 20_000;
+
+/// A per-seed series of `(step, return)` read at `steps`.
+fn at_steps(series: &[(usize, f64)], steps: &[usize]) -> Vec<f64> {
+    steps
+        .iter()
+        .map(|s| {
+            series
+                .iter()
+                .find(|(t, _)| t == s)
+                .map_or(f64::NAN, |(_, r)| *r)
+        })
+        .collect()
+}
+
 fn pendulum(ctx: &RunCtx) -> Result<Outcome> {
+    // One budget for the three learners: soft Q-learning's 30,000 steps
+    // (ours). rl-zoo trains SAC and DDPG for 20,000, where the reference's
+    // curve ends; the first 20,000 steps of a longer run are the same run.
     let steps = 30_000usize;
-    let params = presets::pendulum(ctx.profile.pick(Size::Small, Size::Paper), steps);
-    let eval_every = 5000;
-    ctx.progress.set_length(ctx.seeds.len() as u64);
-    let config = serde_json::json!({
-        "params": format!("{params:?}"), "steps": steps, "eval_every": eval_every,
-        "eval_episodes": 10,
-    });
-    let cells = ctx.over_seeds(&config, |seed, rng| {
-        let mut cfg = RunConfig::new("Pendulum-v1", steps, seed);
-        cfg.eval_every = eval_every;
-        cfg.eval.episodes = 10;
-        // A killed sweep resumes the cell from its last checkpoint.
-        cfg.dir = Some(ctx.cell_dir("", seed)?);
-        cfg.checkpoint_every = 10_000;
-        cfg.resume = true;
-        let (_, report) = run_sql(&params, &cfg, rng)?;
-        ctx.progress.inc(1);
-        Ok(curve_cell(&report, |_| f64::NAN))
-    })?;
-    let mut table = Table::new(&["seed", "global_step", "eval_return"]);
-    for (seed, c) in ctx.seeds.iter().zip(&cells) {
-        for (step, r) in c.evals.iter().chain([(steps, c.final_return)].iter()) {
-            table.push(vec![seed as f64, *step as f64, *r]);
+    // The reference's evaluation: every 2,000 steps, 10 episodes, each run
+    // from the same start states (RunConfig's evaluation seeds are the ones
+    // the reference's script replays).
+    let eval_every = 2000;
+    let episodes = 10;
+    let size = ctx.profile.pick(Size::Small, Size::Paper);
+    // metrics.csv's method column: the index in this list.
+    let recipes = [
+        Recipe::Sql(presets::pendulum(size, steps)),
+        Recipe::Ddpg(presets::ddpg_pendulum(size, steps)),
+        Recipe::Sac(presets::sac_pendulum(size, steps), SacEvaluation::Mean),
+    ];
+    let sb3: Sb3Fixture = serde_json::from_str(SB3_SAC_PENDULUM)?;
+    ctx.progress
+        .set_length((recipes.len() * ctx.seeds.len()) as u64);
+    let mut all_cells = Vec::new();
+    for recipe in &recipes {
+        let config = serde_json::json!({
+            "learner": recipe.key(), "params": recipe.settings(), "steps": steps,
+            "eval_every": eval_every, "eval_episodes": episodes,
+        });
+        all_cells.push(ctx.over_seeds(&config, |seed, rng| {
+            let mut cfg = RunConfig::new("Pendulum-v1", steps, seed);
+            cfg.eval_every = eval_every;
+            cfg.eval.episodes = episodes;
+            // A killed sweep resumes the cell from its last checkpoint.
+            cfg.dir = Some(ctx.cell_dir("", seed)?);
+            cfg.checkpoint_every = 10_000;
+            cfg.resume = true;
+            let (_, report) = recipe.train(&cfg, rng)?;
+            ctx.progress.inc(1);
+            Ok(curve_cell(&report, |_| f64::NAN))
+        })?);
+    }
+    // Each cell's curve: the evaluations during training, then the final one.
+    let curve = |c: &CurveCell| {
+        let mut v = c.evals.clone();
+        v.push((steps, c.final_return));
+        v
+    };
+    let mut table = Table::new(&["method", "seed", "global_step", "eval_return"]);
+    for (m, cells) in all_cells.iter().enumerate() {
+        for (seed, c) in ctx.seeds.iter().zip(cells) {
+            for (step, r) in curve(c) {
+                table.push(vec![m as f64, seed as f64, step as f64, r]);
+            }
         }
     }
-    let finals: Vec<f64> = cells.iter().map(|c| c.final_return).collect();
     let mut out = Outcome {
         table,
         ..Default::default()
     };
+    for (recipe, cells) in recipes.iter().zip(&all_cells) {
+        let finals: Vec<f64> = cells.iter().map(|c| c.final_return).collect();
+        let metric = Metric::over_seeds(
+            &metric_key(recipe, "final_return"),
+            &finals,
+            &format!(
+                "{}: mean return of the {episodes} evaluation episodes ({}) after {steps} env steps, mean over seeds",
+                recipe.label(),
+                match recipe {
+                    Recipe::Sql(_) => "stochastic sampler",
+                    _ => "deterministic actor",
+                }
+            ),
+        );
+        out.metrics.push(match recipe {
+            Recipe::Sql(_) => metric.at_least(
+                -200.0,
+                "ours: Pendulum-v1 swung up and held (tuned learners reach about -150 to -200)",
+            ),
+            _ => metric,
+        });
+    }
+
+    // SAC beside Stable-Baselines3's at the reference's last step.
+    let sb3_at_end: Vec<(u64, f64)> = sb3
+        .runs
+        .iter()
+        .map(|r| {
+            let series: Vec<(usize, f64)> = r
+                .curve
+                .global_step
+                .iter()
+                .copied()
+                .zip(r.curve.eval_return.iter().copied())
+                .collect();
+            (r.seed, at_steps(&series, &[SB3_STEPS])[0])
+        })
+        .collect();
+    let sb3_values: Vec<f64> = sb3_at_end.iter().map(|(_, v)| *v).collect();
+    let sb3_low = sb3_values.iter().copied().fold(f64::INFINITY, f64::min);
+    let sb3_high = sb3_values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let sac_cells = &all_cells[2];
+    let sac_at_end: Vec<f64> = sac_cells
+        .iter()
+        .map(|c| at_steps(&curve(c), &[SB3_STEPS])[0])
+        .collect();
+    out.metrics.push(Metric::over_seeds(
+        "sb3_sac_return_at_20k",
+        &sb3_values,
+        &format!(
+            "Stable-Baselines3 2.9.2's SAC at rl-zoo's Pendulum-v1 settings (fixture, seeds 0 to {}): its evaluation at \
+             {SB3_STEPS} steps, {episodes} deterministic episodes from the same start states as ours, mean over seeds \
+             (lowest {sb3_low:.1}, highest {sb3_high:.1})",
+            sb3.runs.len().saturating_sub(1)
+        ),
+    ));
     out.metrics.push(
         Metric::over_seeds(
-            "final_return",
-            &finals,
-            "mean return of 10 evaluation episodes (stochastic sampler) after 30,000 env steps, mean over seeds",
+            "sac_return_at_20k",
+            &sac_at_end,
+            &format!(
+                "SAC: its evaluation at {SB3_STEPS} steps (the reference's budget), {episodes} deterministic episodes, mean over seeds"
+            ),
         )
         .at_least(
-            -200.0,
-            "ours: Pendulum-v1 swung up and held (tuned learners reach about -150 to -200)",
+            sb3_low,
+            "within Stable-Baselines3's seed spread: at least the lowest of its 10 seeds at 20,000 steps (fixtures/sb3_sac_pendulum.json)",
         ),
     );
-    describe(&mut out, &params, steps);
+    for (k, seed) in ctx.seeds.iter().enumerate() {
+        let finals: Vec<String> = recipes
+            .iter()
+            .zip(&all_cells)
+            .map(|(r, cells)| format!("{} {:.1}", r.label(), cells[k].final_return))
+            .collect();
+        let sb3_seed = sb3_at_end
+            .iter()
+            .find(|(s, _)| *s == seed)
+            .map_or("no reference seed".to_string(), |(_, v)| format!("{v:.1}"));
+        out.notes.push(format!(
+            "seed {seed}: after {steps} steps {}; at {SB3_STEPS} steps SAC {:.1}, Stable-Baselines3's SAC {sb3_seed}.",
+            finals.join(", "),
+            sac_at_end[k]
+        ));
+    }
+
+    let x: Vec<usize> = (1..=steps / eval_every).map(|i| i * eval_every).collect();
+    let xf: Vec<f64> = x.iter().map(|v| *v as f64).collect();
+    let mut curves: Vec<Curve> = recipes
+        .iter()
+        .zip(&all_cells)
+        .map(|(r, cells)| {
+            let runs: Vec<Vec<f64>> = cells.iter().map(|c| at_steps(&curve(c), &x)).collect();
+            Curve::over_seeds(r.label(), &xf, &runs)
+        })
+        .collect();
+    let sb3_runs: Vec<Vec<f64>> = sb3
+        .runs
+        .iter()
+        .map(|r| {
+            let series: Vec<(usize, f64)> = r
+                .curve
+                .global_step
+                .iter()
+                .copied()
+                .zip(r.curve.eval_return.iter().copied())
+                .collect();
+            at_steps(&series, &x)
+        })
+        .collect();
+    curves.push(Curve::over_seeds("SB3 SAC", &xf, &sb3_runs));
+    let file = "pendulum.png";
+    let text = curve_panels(
+        &ctx.path(file),
+        &[("Pendulum-v1".to_string(), curves)],
+        "env steps",
+        "evaluation return",
+    )?;
+    if !text {
+        out.notes
+            .push("No usable font: pendulum.png has no labels.".into());
+    }
+    out.files.push(file.into());
+
+    if let Recipe::Sql(sql) = &recipes[0] {
+        describe(&mut out, sql, steps);
+    }
+    out.config("eval_every", eval_every);
+    out.config("eval_episodes", episodes);
+    for recipe in &recipes[1..] {
+        out.config(&format!("{}_settings", recipe.key()), recipe.settings());
+    }
     out.notes.push(format!(
-        "Preset: SqlParams::code() with reward scale 5, hidden 2 x 64 and Polyak targets (tau 0.005), all ours for this task{}. \
-         Evaluation every {eval_every} steps and at the end: 10 episodes of the stochastic sampler. metrics.csv: the evaluation curve per seed.",
+        "SQL: SqlParams::code() with reward scale 5, hidden 2 x 64 and Polyak targets (tau 0.005), all ours for this task{}. \
+         DDPG: rl-zoo's Pendulum-v1 settings (presets::ddpg_pendulum). SAC: rl-zoo's (presets::sac_pendulum), the reference's own{}. \
+         Every evaluation of a run starts from the same {episodes} states, the reference's for that seed. \
+         pendulum.png: mean over seeds with the min-max band; SB3 SAC is the fixture's {} seeds. metrics.csv: method 0 = SQL, 1 = DDPG, 2 = SAC.",
         if ctx.profile == Profile::Quick {
             "; quick profile: batch 64, K = 8 kernel and M = 8 value particles (the code: 128, 16, 16)"
         } else {
             ""
-        }
+        },
+        if ctx.profile == Profile::Quick {
+            "; quick profile: DDPG and SAC at 64-64 networks and batch 128 (rl-zoo: 400-300 and 256, 256-256 and 256), so the reference's settings are only matched by the paper profile"
+        } else {
+            ""
+        },
+        sb3.runs.len()
     ));
     Ok(out)
 }
@@ -606,65 +961,107 @@ fn describe(out: &mut Outcome, p: &SqlParams, steps: usize) {
 
 fn swimmer(ctx: &RunCtx) -> Result<Outcome> {
     let steps = ctx.profile.pick(10_000usize, 500_000);
-    let params = presets::swimmer(ctx.profile.pick(Size::Small, Size::Paper), steps);
+    let sql = presets::swimmer(ctx.profile.pick(Size::Small, Size::Paper), steps);
     let episodes = ctx.profile.pick(2usize, 10);
-    ctx.progress.set_length(ctx.seeds.len() as u64);
-    let config = serde_json::json!({
-        "params": format!("{params:?}"), "steps": steps, "eval_episodes": episodes,
-    });
-    let cells = ctx.over_seeds(&config, |seed, rng| {
-        let mut cfg = RunConfig::new("Swimmer2d-v0", steps, seed);
-        cfg.eval.episodes = episodes;
-        cfg.dir = Some(ctx.cell_dir("", seed)?);
-        cfg.checkpoint_every = ctx.profile.pick(5000, 50_000);
-        cfg.resume = true;
-        let (_, report) = run_sql(&params, &cfg, rng)?;
-        ctx.progress.inc(1);
-        // Forward progress: the torso's centre of mass along x over the episode
-        // (the state holds each link's [x, y, angle, vx, vy, w], torso first).
-        Ok(curve_cell(&report, |e| e.final_state[0] - e.start_state[0]))
-    })?;
-    let mut table = Table::new(&["seed", "episode", "return", "forward_progress"]);
-    for (seed, c) in ctx.seeds.iter().zip(&cells) {
-        for (k, (r, p)) in c.final_episodes.iter().enumerate() {
-            table.push(vec![seed as f64, k as f64, *r, *p]);
+    // metrics.csv's method column: the index in this list.
+    let recipes = [
+        Recipe::Sql(sql.clone()),
+        Recipe::Ddpg(presets::ddpg_beside(&sql)),
+        Recipe::Sac(presets::sac_beside(&sql), SacEvaluation::Mean),
+    ];
+    ctx.progress
+        .set_length((recipes.len() * ctx.seeds.len()) as u64);
+    let mut all_cells = Vec::new();
+    for recipe in &recipes {
+        let mut config = serde_json::json!({
+            "params": recipe.settings(), "steps": steps, "eval_episodes": episodes,
+        });
+        // Soft Q-learning's cells predate the other learners and name none, so
+        // that its committed cells stay its own.
+        if !matches!(recipe, Recipe::Sql(_)) {
+            config["learner"] = recipe.key().into();
+        }
+        all_cells.push(ctx.over_seeds(&config, |seed, rng| {
+            let mut cfg = RunConfig::new("Swimmer2d-v0", steps, seed);
+            cfg.eval.episodes = episodes;
+            cfg.dir = Some(ctx.cell_dir("", seed)?);
+            cfg.checkpoint_every = ctx.profile.pick(5000, 50_000);
+            cfg.resume = true;
+            let (_, report) = recipe.train(&cfg, rng)?;
+            ctx.progress.inc(1);
+            // Forward progress: the torso's centre of mass along x over the episode
+            // (the state holds each link's [x, y, angle, vx, vy, w], torso first).
+            Ok(curve_cell(&report, |e| e.final_state[0] - e.start_state[0]))
+        })?);
+    }
+    let mut table = Table::new(&["method", "seed", "episode", "return", "forward_progress"]);
+    for (m, cells) in all_cells.iter().enumerate() {
+        for (seed, c) in ctx.seeds.iter().zip(cells) {
+            for (k, (r, p)) in c.final_episodes.iter().enumerate() {
+                table.push(vec![m as f64, seed as f64, k as f64, *r, *p]);
+            }
         }
     }
-    let progress: Vec<f64> = cells
-        .iter()
-        .map(|c| {
-            c.final_episodes.iter().map(|e| e.1).sum::<f64>() / c.final_episodes.len().max(1) as f64
-        })
-        .collect();
-    let forward =
-        progress.iter().filter(|p| **p > 0.0).count() as f64 / progress.len().max(1) as f64;
     let mut out = Outcome {
         table,
         ..Default::default()
     };
-    out.metrics.push(Metric::over_seeds(
-        "forward_progress",
-        &progress,
-        "torso displacement along x per 1000-step evaluation episode (stochastic sampler), mean over seeds",
-    ));
-    out.metrics.push(
-        Metric::new(
-            "share_forward",
+    for (recipe, cells) in recipes.iter().zip(&all_cells) {
+        let who = recipe.label();
+        let progress: Vec<f64> = cells
+            .iter()
+            .map(|c| {
+                c.final_episodes.iter().map(|e| e.1).sum::<f64>()
+                    / c.final_episodes.len().max(1) as f64
+            })
+            .collect();
+        let forward =
+            progress.iter().filter(|p| **p > 0.0).count() as f64 / progress.len().max(1) as f64;
+        out.metrics.push(Metric::over_seeds(
+            &metric_key(recipe, "forward_progress"),
+            &progress,
+            &format!(
+                "{who}: torso displacement along x per 1000-step evaluation episode ({}), mean over seeds",
+                match recipe {
+                    Recipe::Sql(_) => "stochastic sampler",
+                    _ => "deterministic actor",
+                }
+            ),
+        ));
+        let share = Metric::new(
+            &metric_key(recipe, "share_forward"),
             forward,
-            "share of seeds whose mean evaluation progress is positive",
-        )
-        .paper(1.0),
-    );
-    out.metrics.push(Metric::over_seeds(
-        "final_return",
-        &cells.iter().map(|c| c.final_return).collect::<Vec<_>>(),
-        "mean evaluation return per episode, mean over seeds",
-    ));
-    describe(&mut out, &params, steps);
+            &format!("{who}: share of seeds whose mean evaluation progress is positive"),
+        );
+        out.metrics.push(match recipe {
+            Recipe::Sql(_) => share.paper(1.0),
+            Recipe::Ddpg(_) => share.paper(0.8),
+            Recipe::Sac(..) => share,
+        });
+        out.metrics.push(Metric::over_seeds(
+            &metric_key(recipe, "final_return"),
+            &cells.iter().map(|c| c.final_return).collect::<Vec<_>>(),
+            &format!("{who}: mean evaluation return per episode, mean over seeds"),
+        ));
+        let per_seed: Vec<String> = ctx
+            .seeds
+            .iter()
+            .zip(&progress)
+            .map(|(s, p)| format!("{s}: {p:.2}"))
+            .collect();
+        out.notes.push(format!(
+            "{who}: forward progress per seed {}.",
+            per_seed.join(", ")
+        ));
+    }
+    describe(&mut out, &sql, steps);
     out.notes.push(format!(
-        "Preset: SqlParams::code() with the code's swimmer reward scale 30{}. Forward progress is the torso's \
-         centre-of-mass displacement along x over an evaluation episode (1000 steps, stochastic sampler, {episodes} episodes per seed). \
-         The paper's swimmer has a finish-line bonus; Swimmer2d-v0 is the dense MuJoCo-style reward.",
+        "Preset: SqlParams::code() with the code's swimmer reward scale 30{}. DDPG and SAC share SQL's Q network, buffer, \
+         batch and schedule (presets::ddpg_beside, presets::sac_beside), each with its own target rule, and SAC with its \
+         learned temperature at reward scale 1. Forward progress is the torso's centre-of-mass displacement along x over an \
+         evaluation episode (1000 steps, {episodes} episodes per seed; SQL samples its policy, DDPG and SAC act \
+         deterministically). The paper's swimmer has a finish-line bonus; Swimmer2d-v0 is the dense MuJoCo-style reward. \
+         metrics.csv: method 0 = SQL, 1 = DDPG, 2 = SAC.",
         if ctx.profile == Profile::Quick {
             format!("; quick profile: {steps} steps (10 episodes), hidden 2 x 64, batch 64, K = 8, M = 8")
         } else {

@@ -3,7 +3,8 @@
 //! [`SacParams::paper`], at the published size or a small one for quick runs.
 //! `steps` is the run's length; the replay buffer holds all of it.
 
-use crate::params::{DdpgParams, SacParams, SqlParams, TargetUpdate};
+use crate::params::{DdpgParams, QParams, SacParams, SqlParams, TargetUpdate};
+use stein_nn::AdamParams;
 
 /// The networks' and particle sets' size.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -34,14 +35,66 @@ pub fn multigoal(size: Size, steps: usize) -> SqlParams {
     p
 }
 
-/// DDPG beside soft Q-learning on multigoal: SQL's Q network, buffer, batch
-/// and update schedule ([`DdpgParams::sharing`]) with DDPG's own target rule,
-/// Polyak averaging at tau 0.001 for critic and actor (Lillicrap et al. 2016).
-pub fn multigoal_ddpg(sql: &SqlParams) -> DdpgParams {
+/// DDPG beside soft Q-learning on a task (multigoal, the swimmer): SQL's Q
+/// network, buffer, batch and update schedule ([`DdpgParams::sharing`]) with
+/// DDPG's own target rule, Polyak averaging at tau 0.001 for critic and actor
+/// (Lillicrap et al. 2016).
+pub fn ddpg_beside(sql: &SqlParams) -> DdpgParams {
     let mut ddpg = DdpgParams::sharing(sql);
     ddpg.q.target_update = TargetUpdate::Polyak { tau: 0.001 };
     ddpg.actor_target_update = TargetUpdate::Polyak { tau: 0.001 };
     ddpg
+}
+
+/// Soft actor-critic beside soft Q-learning on a task (multigoal, the
+/// swimmer): SQL's Q network widths, buffer, batch, discount and update
+/// schedule, with SAC's own rules from [`SacParams::paper`]: twin critics with
+/// Polyak targets at tau 0.005, Adam at 3e-4, and the temperature learned
+/// towards `-|A|` in place of SQL's reward scale (so `reward_scale` is 1).
+pub fn sac_beside(sql: &SqlParams) -> SacParams {
+    let mut p = SacParams::paper();
+    p.q = QParams {
+        q_adam: p.q.q_adam,
+        reward_scale: 1.0,
+        target_update: p.q.target_update,
+        ..sql.q.clone()
+    };
+    p
+}
+
+/// DDPG on Pendulum-v1 as rl-baselines3-zoo tunes it (`hyperparams/ddpg.yml`,
+/// `Pendulum-v1`: 400-300 networks, learning rate 1e-3, gamma 0.98, 10,000
+/// random steps before learning, Gaussian noise 0.1, and training once per
+/// episode for as many gradient steps as the episode had, which for
+/// Pendulum's 200-step episodes is 200 updates every 200 steps; the rest
+/// Stable-Baselines3's DDPG defaults: batch 256, tau 0.005 for critic and
+/// actor). The buffer holds the whole run (rl-zoo's holds 200,000). Small
+/// (ours, for quick runs): 64-64 networks and batch 128, as
+/// [`sac_pendulum`]'s.
+pub fn ddpg_pendulum(size: Size, steps: usize) -> DdpgParams {
+    let tau = TargetUpdate::Polyak { tau: 0.005 };
+    let mut p = DdpgParams {
+        q: QParams {
+            hidden: vec![400, 300],
+            q_adam: AdamParams::with_lr(1e-3),
+            replay_capacity: steps,
+            batch_size: 256,
+            discount: 0.98,
+            reward_scale: 1.0,
+            target_update: tau,
+            learning_starts: 10_000,
+            train_every: 200,
+            gradient_steps: 200,
+        },
+        actor_adam: AdamParams::with_lr(1e-3),
+        exploration_std: 0.1,
+        actor_target_update: tau,
+    };
+    if size == Size::Small {
+        p.q.hidden = vec![64, 64];
+        p.q.batch_size = 128;
+    }
+    p
 }
 
 /// Pendulum-v1 (ours; the papers do not run it): [`SqlParams::code`] with

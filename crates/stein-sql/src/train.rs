@@ -294,8 +294,11 @@ pub struct RunConfig {
     pub seed: u64,
     /// Evaluate every this many env steps (0: only at the end).
     pub eval_every: usize,
-    /// Evaluation settings (the seed of eval episode `k` at the `i`-th evaluation
-    /// is `eval.seed + 1000 i + k`).
+    /// Evaluation settings. Every evaluation of a run, during training and at
+    /// the end, resets episode `k` with seed `eval.seed + k`, so that it starts
+    /// from the same states: a curve's points differ by the policy alone (as
+    /// the Stable-Baselines3 reference of `scripts/sb3_sac_pendulum.py`
+    /// scores its curve).
     pub eval: EvalOptions,
     /// Average the update figures over this many env steps per CSV row.
     pub log_every: usize,
@@ -439,7 +442,7 @@ pub struct EpisodeProgress<'a> {
 /// minibatches, exploration, the sampler's noise). With `cfg.resume` and a
 /// checkpoint in `cfg.dir`, the learner, buffer, RNG and counters are restored
 /// first and the run continues to `cfg.total_steps`.
-pub fn train<L: Learner>(
+pub fn train<L: Learner + ?Sized>(
     learner: &mut L,
     cfg: &RunConfig,
     rng: &mut ChaCha8Rng,
@@ -452,7 +455,7 @@ pub fn train<L: Learner>(
 /// there: the final evaluation runs on the learner as it is, and the report's
 /// `global_steps` says where it stopped. An observer that never breaks leaves
 /// the run exactly as [`train`]'s.
-pub fn train_observed<L: Learner>(
+pub fn train_observed<L: Learner + ?Sized>(
     learner: &mut L,
     cfg: &RunConfig,
     rng: &mut ChaCha8Rng,
@@ -596,11 +599,7 @@ pub fn train_observed<L: Learner>(
             && st.global_step.is_multiple_of(cfg.eval_every)
             && st.global_step < cfg.total_steps
         {
-            let opts = EvalOptions {
-                seed: cfg.eval.seed + 1000 * st.evals_done as u64,
-                ..cfg.eval.clone()
-            };
-            let eps = evaluate(learner, &cfg.env, &opts, rng)?;
+            let eps = evaluate(learner, &cfg.env, &cfg.eval, rng)?;
             let mean = eps.iter().map(|e| e.ret).sum::<f64>() / eps.len().max(1) as f64;
             st.evals.push(EvalPoint {
                 global_step: st.global_step,
@@ -653,11 +652,7 @@ pub fn train_observed<L: Learner>(
         }
     }
 
-    let opts = EvalOptions {
-        seed: cfg.eval.seed + 1000 * st.evals_done as u64,
-        ..cfg.eval.clone()
-    };
-    let final_eval = evaluate(learner, &cfg.env, &opts, rng)?;
+    let final_eval = evaluate(learner, &cfg.env, &cfg.eval, rng)?;
     let report = TrainReport {
         global_steps: st.global_step,
         updates: st.updates,
