@@ -6,6 +6,7 @@
 //! | [`EpisodicReward`] | reward 0 on every step, the episode's summed reward on the step it ends (Gangwani, Liu & Peng 2019, arXiv 1805.10309) |
 //! | [`RewardScale`] | multiplies the reward by a constant |
 //! | [`NormalizeObservation`] | standardises observations with running mean and variance (Gymnasium's `NormalizeObservation`) |
+//! | [`UnitBoxObservation`] | maps each bounded observation dimension onto `[-1, 1]`, leaving unbounded ones as they are |
 //! | [`EpisodeStats`] | records the return and length of finished episodes (Gymnasium's `RecordEpisodeStatistics`) |
 //! | [`InitialStates`] | starts every episode from a state drawn from a fixed list (e.g. another simulator's start states) |
 //!
@@ -400,6 +401,88 @@ impl<E: Env> Env for NormalizeObservation<E> {
     fn observe_into(&self, obs: &mut [f32]) -> Result<()> {
         self.inner.observe_into(obs)?;
         self.normalize(obs);
+        Ok(())
+    }
+}
+
+/// Maps each observation dimension with finite bounds `[low, high]` linearly
+/// onto `[-1, 1]`, `2 (obs - low) / (high - low) - 1`, and leaves a dimension
+/// with an infinite bound as it is: the observation filter that Flood Sung's
+/// TensorFlow DDPG, which jsikyoon's SVPG-DDPG builds on, puts around every
+/// env. The observation space's finite bounds become `[-1, 1]`.
+#[derive(Debug, Clone)]
+pub struct UnitBoxObservation<E> {
+    inner: E,
+    /// Per dimension `(centre, half-width)`; `(0, 1)` leaves it unchanged.
+    affine: Vec<(f32, f32)>,
+    space: Space,
+}
+
+impl<E: Env> UnitBoxObservation<E> {
+    /// Wraps `inner`, whose observation space must be a box with `low < high`
+    /// wherever both bounds are finite.
+    pub fn new(inner: E) -> Result<Self> {
+        let Space::Box { low, high } = inner.observation_space() else {
+            return Err(EnvError::InvalidParam {
+                name: "observation_space",
+                reason: "UnitBoxObservation needs a box observation space".into(),
+            });
+        };
+        let mut affine = Vec::with_capacity(low.len());
+        let (mut new_low, mut new_high) = (low.clone(), high.clone());
+        for (d, (&l, &h)) in low.iter().zip(high).enumerate() {
+            if l.is_finite() && h.is_finite() {
+                if h <= l {
+                    return Err(EnvError::InvalidParam {
+                        name: "observation_space",
+                        reason: format!("dimension {d} has low {l} >= high {h}"),
+                    });
+                }
+                affine.push((0.5 * (l + h), 0.5 * (h - l)));
+                new_low[d] = -1.0;
+                new_high[d] = 1.0;
+            } else {
+                affine.push((0.0, 1.0));
+            }
+        }
+        Ok(Self {
+            inner,
+            affine,
+            space: Space::boxed(new_low, new_high),
+        })
+    }
+
+    fn map(&self, obs: &mut [f32]) {
+        for (o, (centre, half)) in obs.iter_mut().zip(&self.affine) {
+            *o = (*o - centre) / half;
+        }
+    }
+
+    inner_access!();
+}
+
+impl<E: Env> Env for UnitBoxObservation<E> {
+    delegate_common!();
+
+    fn observation_space(&self) -> &Space {
+        &self.space
+    }
+
+    fn reset_into(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<()> {
+        self.inner.reset_into(seed, obs)?;
+        self.map(obs);
+        Ok(())
+    }
+
+    fn step_into(&mut self, action: Action<'_>, obs: &mut [f32]) -> Result<StepInfo> {
+        let info = self.inner.step_into(action, obs)?;
+        self.map(obs);
+        Ok(info)
+    }
+
+    fn observe_into(&self, obs: &mut [f32]) -> Result<()> {
+        self.inner.observe_into(obs)?;
+        self.map(obs);
         Ok(())
     }
 }

@@ -3,9 +3,9 @@
 use std::sync::Arc;
 use stein_envs::wrappers::{
     EpisodeStats, EpisodicReward, InitialStates, NormalizeObservation, RewardScale, RunningMeanStd,
-    TimeLimit,
+    TimeLimit, UnitBoxObservation,
 };
-use stein_envs::{Action, CartPole, Env, EnvError, Pendulum};
+use stein_envs::{Action, CartPole, Env, EnvError, MountainCarContinuous, Pendulum, Space};
 
 fn push(i: usize) -> Action<'static> {
     Action::Discrete(i % 2)
@@ -273,4 +273,44 @@ fn initial_states_reject_an_empty_short_or_non_finite_list() {
         ));
     }
     assert!(make(vec![vec![0.0; 4]]).is_ok());
+}
+
+#[test]
+fn unit_box_maps_bounded_dimensions_onto_minus_one_one() {
+    // MountainCarContinuous-v0: position in [-1.2, 0.6], velocity in [-0.07, 0.07].
+    let mut env = UnitBoxObservation::new(MountainCarContinuous::new()).unwrap();
+    let mut raw = MountainCarContinuous::new();
+    let (a, b) = (env.reset(Some(3)).unwrap(), raw.reset(Some(3)).unwrap());
+    let expect = |o: &[f32]| {
+        [
+            2.0 * (o[0] + 1.2) / 1.8 - 1.0,
+            2.0 * (o[1] + 0.07) / 0.14 - 1.0,
+        ]
+    };
+    for _ in 0..50 {
+        let e = expect(&b);
+        assert!((a[0] - e[0]).abs() < 1e-5 && (a[1] - e[1]).abs() < 1e-5);
+        let (t, u) = (
+            env.step(Action::Continuous(&[1.0])).unwrap(),
+            raw.step(Action::Continuous(&[1.0])).unwrap(),
+        );
+        assert_eq!(t.reward, u.reward);
+        let e = expect(&u.obs);
+        assert!((t.obs[0] - e[0]).abs() < 1e-5 && (t.obs[1] - e[1]).abs() < 1e-5);
+        assert!(t.obs.iter().all(|v| (-1.0..=1.0).contains(v)));
+    }
+    assert_eq!(
+        env.observation_space(),
+        &Space::boxed(vec![-1.0, -1.0], vec![1.0, 1.0])
+    );
+    // CartPole: x and theta are bounded, the velocities are not and stay as they are.
+    let mut cart = UnitBoxObservation::new(CartPole::new()).unwrap();
+    cart.reset(Some(0)).unwrap();
+    cart.set_state(&[1.2, 0.5, 0.1, -0.3]).unwrap();
+    let mut obs = [0.0f32; 4];
+    cart.observe_into(&mut obs).unwrap();
+    assert!((obs[0] - 0.25).abs() < 1e-6, "{obs:?}");
+    assert!((obs[1] - 0.5).abs() < 1e-6);
+    assert!((obs[2] - 0.1 / (24.0f32.to_radians())).abs() < 1e-5);
+    assert!((obs[3] + 0.3).abs() < 1e-6);
 }

@@ -47,8 +47,9 @@ pub use params::{
 };
 pub use sac::{temperature_loss, Sac, SacStats};
 pub use train::{
-    env_dims, episode_seed, evaluate, to_env_action, train, train_observed, EpisodeProgress,
-    EvalEpisode, EvalOptions, EvalPoint, Learner, RunConfig, TrainReport, EVAL_SEED_STRIDE,
+    env_dims, episode_seed, evaluate, evaluate_in, to_env_action, train, train_observed,
+    EpisodeProgress, EvalEpisode, EvalOptions, EvalPoint, Learner, RunConfig, TrainReport,
+    EVAL_SEED_STRIDE,
 };
 pub use value::{logsumexp_last, soft_value, uniform_actions};
 

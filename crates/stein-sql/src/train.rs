@@ -237,8 +237,19 @@ pub fn evaluate<L: Learner + ?Sized>(
     rng: &mut ChaCha8Rng,
 ) -> Result<Vec<EvalEpisode>> {
     let mut env = registry::make(env_name)?;
+    evaluate_in(learner, env.as_mut(), opts, rng)
+}
+
+/// [`evaluate`] on a given env (for instance a wrapped one), each episode
+/// reset with its seed `opts.seed + k`.
+pub fn evaluate_in<L: Learner + ?Sized>(
+    learner: &L,
+    env: &mut dyn Env,
+    opts: &EvalOptions,
+    rng: &mut ChaCha8Rng,
+) -> Result<Vec<EvalEpisode>> {
     let space = env.action_space().clone();
-    let (obs_dim, _) = env_dims(env.as_ref())?;
+    let (obs_dim, _) = env_dims(env)?;
     let mut obs = vec![0.0f32; obs_dim];
     let mut env_a = Vec::new();
     let mut out = Vec::with_capacity(opts.episodes);

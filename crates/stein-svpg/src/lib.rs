@@ -36,7 +36,9 @@ pub use algorithm::{
 };
 pub use error::{Result, SvpgError};
 pub use metrics::IterationCsv;
-pub use offpolicy::{OffPolicyParams, OffPolicySvpg, RoundStats, ValidOffPolicyParams};
+pub use offpolicy::{
+    Exploration, OffPolicyParams, OffPolicySvpg, RoundStats, ValidOffPolicyParams,
+};
 pub use params::{Method, Objective, Prior, SampleBudget, Sampling, SvpgParams, ValidSvpgParams};
 pub use presets::{AnyEstimator, Estimator, Preset, Recipe};
 pub use repulsion::{KernelRepulsion, NoInteraction, Repulsion, RepulsionInput, RepulsionTerms};

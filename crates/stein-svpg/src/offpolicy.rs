@@ -5,9 +5,11 @@
 //! TensorFlow code (jsikyoon's `svpg_ddpg`).
 //!
 //! One environment step of [`OffPolicySvpg::step`]:
-//! 1. every particle acts in its own copy of the env (uniform random actions
-//!    until `learning_starts`, then `mu_i(s)` with Gaussian noise) and stores
-//!    the transition in its own buffer;
+//! 1. every particle acts in its own copy of the env, exploring as
+//!    [`Exploration`] says (uniform random actions until `learning_starts`,
+//!    then `mu_i(s)` with Gaussian noise; or `mu_i(s)` with Ornstein-Uhlenbeck
+//!    noise from the first step, as jsikyoon's agents), and stores the
+//!    transition in its own buffer;
 //! 2. from `learning_starts` on, every `train_every` steps, `gradient_steps`
 //!    rounds: each particle's critic takes its Bellman step on a minibatch of
 //!    its own buffer, and its deterministic policy gradient `grad J_i =
@@ -25,17 +27,35 @@
 use candle_core::{Device, Tensor};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use stein_envs::wrappers::UnitBoxObservation;
 use stein_envs::{registry, Action, Env};
 use stein_kernels::Rbf;
 use stein_nn::ReplayBuffer;
 use stein_sql::{
-    env_dims, evaluate, to_env_action, Ddpg, DdpgParams, EvalOptions, ValidDdpgParams,
+    env_dims, evaluate_in, to_env_action, Ddpg, DdpgParams, EvalOptions, ValidDdpgParams,
 };
 
 use crate::algorithm::{stein_step, KernelFacts};
 use crate::error::{Result, SvpgError};
 use crate::params::{Method, Prior};
 use crate::repulsion::{KernelRepulsion, Repulsion};
+
+/// How the particles explore while they collect.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Exploration {
+    /// Uniform random actions until `learning_starts`, then `mu(s)` plus
+    /// independent Gaussian noise of `DdpgParams::exploration_std` at every
+    /// step, clipped to `[-1, 1]` (Stable-Baselines3's DDPG; Fujimoto et al.
+    /// 2018 found it as good as Ornstein-Uhlenbeck noise).
+    Gaussian,
+    /// `mu(s) + x_t` clipped to `[-1, 1]` from the first step on, with `x` an
+    /// Ornstein-Uhlenbeck process per env copy, `x_{t+1} = x_t - theta x_t +
+    /// sigma N(0, I)`, back at 0 when an episode starts (Lillicrap et al. 2016,
+    /// section 7: theta 0.15, sigma 0.2; jsikyoon's agents act so before their
+    /// learning starts too).
+    OrnsteinUhlenbeck { theta: f64, sigma: f64 },
+}
 
 /// The settings of SVPG over DDPG particles.
 #[derive(Debug, Clone, PartialEq)]
@@ -48,6 +68,11 @@ pub struct OffPolicyParams {
     pub prior: Prior,
     /// Every particle's learner: networks, buffer, batch, discount, schedule.
     pub ddpg: DdpgParams,
+    pub exploration: Exploration,
+    /// The agents see every env, in training and in evaluation, through
+    /// stein-envs' `UnitBoxObservation` (bounded dimensions mapped onto
+    /// `[-1, 1]`), as jsikyoon's agents see theirs through the same filter.
+    pub unit_box_observations: bool,
 }
 
 impl OffPolicyParams {
@@ -70,6 +95,17 @@ impl OffPolicyParams {
                 return Err(SvpgError::InvalidParam {
                     name: "prior",
                     reason: format!("a Gaussian prior's std must be positive, got {std}"),
+                });
+            }
+        }
+        if let Exploration::OrnsteinUhlenbeck { theta, sigma } = self.exploration {
+            let valid = (0.0..=1.0).contains(&theta) && sigma.is_finite() && sigma >= 0.0;
+            if !valid {
+                return Err(SvpgError::InvalidParam {
+                    name: "exploration",
+                    reason: format!(
+                        "Ornstein-Uhlenbeck noise needs theta in [0, 1] and sigma >= 0, got theta {theta}, sigma {sigma}"
+                    ),
                 });
             }
         }
@@ -115,7 +151,19 @@ pub struct OffPolicySvpg<R: Repulsion = KernelRepulsion<Rbf>> {
     episode_returns: Vec<f64>,
     /// Each copy's finished episodes: `(global step, return)`.
     episodes: Vec<Vec<(usize, f64)>>,
+    /// Each copy's Ornstein-Uhlenbeck state (unused under Gaussian noise).
+    noise: Vec<Vec<f32>>,
     reset_seed: u64,
+}
+
+/// The registered env `name`, seen through [`UnitBoxObservation`] when `unit_box`.
+fn make_env(name: &str, unit_box: bool) -> Result<Box<dyn Env>> {
+    let env = registry::make(name)?;
+    Ok(if unit_box {
+        Box::new(UnitBoxObservation::new(env)?)
+    } else {
+        env
+    })
 }
 
 impl OffPolicySvpg {
@@ -137,8 +185,8 @@ impl<R: Repulsion> OffPolicySvpg<R> {
         let p = params.get();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let envs = (0..p.particles)
-            .map(|_| registry::make(env_name))
-            .collect::<std::result::Result<Vec<_>, _>>()?;
+            .map(|_| make_env(env_name, p.unit_box_observations))
+            .collect::<Result<Vec<_>>>()?;
         let (obs_dim, act_dim) = env_dims(envs[0].as_ref())?;
         let agents = if p.method == Method::Joint {
             1
@@ -173,6 +221,7 @@ impl<R: Repulsion> OffPolicySvpg<R> {
             global_step: 0,
             episode_returns: vec![0.0; p.particles],
             episodes: vec![Vec::new(); p.particles],
+            noise: vec![vec![0.0; act_dim]; p.particles],
             reset_seed,
         };
         for c in 0..p.particles {
@@ -190,6 +239,7 @@ impl<R: Repulsion> OffPolicySvpg<R> {
             .wrapping_add(episode.wrapping_mul(self.envs.len() as u64));
         self.envs[c].reset_into(Some(seed), &mut self.obs[c])?;
         self.episode_returns[c] = 0.0;
+        self.noise[c].fill(0.0);
         Ok(())
     }
 
@@ -220,6 +270,12 @@ impl<R: Repulsion> OffPolicySvpg<R> {
     /// Each copy's finished training episodes: `(global step, return)`.
     pub fn episodes(&self) -> &[Vec<(usize, f64)>] {
         &self.episodes
+    }
+
+    /// Each env copy's Ornstein-Uhlenbeck noise state `x_t` (zeros under
+    /// Gaussian exploration).
+    pub fn exploration_noise(&self) -> &[Vec<f32>] {
+        &self.noise
     }
 
     /// The actors' flat parameters `[agents, P]`.
@@ -258,19 +314,32 @@ impl<R: Repulsion> OffPolicySvpg<R> {
         let act_dim = self.learners[0].critic().act_dim();
         let mut env_a = Vec::with_capacity(act_dim);
         let mut next = vec![0.0f32; self.obs[0].len()];
+        let exploration = self.params.get().exploration;
         for c in 0..self.envs.len() {
             // 1. Act and store.
-            let a: Vec<f32> = if self.global_step < learning_starts {
-                (0..act_dim)
+            let l = self.learner_of(c);
+            let a: Vec<f32> = match exploration {
+                Exploration::Gaussian if self.global_step < learning_starts => (0..act_dim)
                     .map(|_| self.rng.random_range(-1.0f32..1.0))
-                    .collect()
-            } else {
-                let l = self.learner_of(c);
-                self.learners[l].action(&self.obs[c], true, &mut self.rng)?
+                    .collect(),
+                Exploration::Gaussian => {
+                    self.learners[l].action(&self.obs[c], true, &mut self.rng)?
+                }
+                Exploration::OrnsteinUhlenbeck { theta, sigma } => {
+                    let mu = self.learners[l].action(&self.obs[c], false, &mut self.rng)?;
+                    let x = &mut self.noise[c];
+                    for xd in x.iter_mut() {
+                        let z: f32 = self.rng.sample(StandardNormal);
+                        *xd += -(theta as f32) * *xd + sigma as f32 * z;
+                    }
+                    mu.iter()
+                        .zip(x.iter())
+                        .map(|(m, xd)| (m + xd).clamp(-1.0, 1.0))
+                        .collect()
+                }
             };
             to_env_action(self.envs[c].action_space(), &a, &mut env_a);
             let info = self.envs[c].step_into(Action::Continuous(&env_a), &mut next)?;
-            let l = self.learner_of(c);
             self.buffers[l].push(&self.obs[c], &a, info.reward as f32, &next, info.terminated)?;
             self.episode_returns[c] += info.reward;
             std::mem::swap(&mut self.obs[c], &mut next);
@@ -343,10 +412,10 @@ impl<R: Repulsion> OffPolicySvpg<R> {
     }
 
     /// Each agent's mean return over `episodes` deterministic episodes (`mu(s)`
-    /// without noise) on a fresh copy of the env, episode `k` reset with seed
-    /// `seed + k` (stein-sql's `evaluate`).
+    /// without noise) on a fresh copy of the env (seen as in training),
+    /// episode `k` reset with seed `seed + k` (stein-sql's `evaluate_in`).
     pub fn evaluate(&mut self, episodes: usize, seed: u64) -> Result<Vec<f64>> {
-        let name = self.envs[0].name().to_string();
+        let mut env = make_env(self.envs[0].name(), self.params.get().unit_box_observations)?;
         let opts = EvalOptions {
             episodes,
             seed,
@@ -355,7 +424,7 @@ impl<R: Repulsion> OffPolicySvpg<R> {
         };
         let mut out = Vec::with_capacity(self.learners.len());
         for learner in &self.learners {
-            let eps = evaluate(learner, &name, &opts, &mut self.rng)?;
+            let eps = evaluate_in(learner, env.as_mut(), &opts, &mut self.rng)?;
             out.push(eps.iter().map(|e| e.ret).sum::<f64>() / episodes.max(1) as f64);
         }
         Ok(out)

@@ -7,7 +7,7 @@ use rand::{Rng, SeedableRng};
 use stein_kernels::{Bandwidth, Rbf};
 use stein_nn::AdamParams;
 use stein_sql::{DdpgParams, QParams, TargetUpdate};
-use stein_svpg::{KernelRepulsion, Method, OffPolicyParams, OffPolicySvpg, Prior};
+use stein_svpg::{Exploration, KernelRepulsion, Method, OffPolicyParams, OffPolicySvpg, Prior};
 
 /// Small DDPG particles for Pendulum-v1 (16-16 networks, a short warm-up).
 fn ddpg() -> DdpgParams {
@@ -37,6 +37,8 @@ fn params(method: Method, particles: usize, alpha: f64) -> stein_svpg::ValidOffP
         alpha,
         prior: Prior::Flat,
         ddpg: ddpg(),
+        exploration: Exploration::Gaussian,
+        unit_box_observations: false,
     }
     .check()
     .unwrap()
@@ -151,4 +153,68 @@ fn the_repulsion_spreads_ddpg_particles_apart() {
         a_svpg - b_svpg > 2.0 * (a_ind - b_ind).abs(),
         "SVPG {b_svpg} -> {a_svpg}, Independent {b_ind} -> {a_ind}"
     );
+}
+
+/// Ornstein-Uhlenbeck exploration (Lillicrap et al. 2016, section 7): each
+/// copy's noise follows `x_t = (1 - theta) x_{t-1} + sigma z_t` from 0 at
+/// every episode start, so the residuals `x_t - (1 - theta) x_{t-1}` are
+/// independent `N(0, sigma^2)` draws while `x` itself is correlated in time.
+#[test]
+fn ornstein_uhlenbeck_noise_follows_its_recursion() {
+    let (theta, sigma) = (0.15, 0.2);
+    let mut ddpg = ddpg();
+    ddpg.q.learning_starts = 10_000;
+    let params = OffPolicyParams {
+        method: Method::Independent,
+        particles: 2,
+        alpha: 1.0,
+        prior: Prior::Flat,
+        ddpg,
+        exploration: Exploration::OrnsteinUhlenbeck { theta, sigma },
+        unit_box_observations: true,
+    }
+    .check()
+    .unwrap();
+    let mut run = OffPolicySvpg::new("Pendulum-v1", &params, 7).unwrap();
+    let (mut residuals, mut pairs, mut other) = (Vec::new(), Vec::new(), Vec::new());
+    let mut prev = run.exploration_noise()[0][0] as f64;
+    for _ in 0..4000 {
+        let episodes_before = run.episodes()[0].len();
+        run.step().unwrap();
+        let x = run.exploration_noise()[0][0] as f64;
+        other.push(run.exploration_noise()[1][0] as f64);
+        if run.episodes()[0].len() > episodes_before {
+            // The episode ended on this step and the copy was reset: x is 0.
+            assert_eq!(x, 0.0);
+        } else {
+            residuals.push(x - (1.0 - theta) * prev);
+            pairs.push((prev, x));
+        }
+        prev = x;
+    }
+    let n = residuals.len() as f64;
+    let mean = residuals.iter().sum::<f64>() / n;
+    let sd = (residuals.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n).sqrt();
+    assert!(mean.abs() < 0.02, "residual mean {mean}");
+    assert!((sd - sigma).abs() < 0.01, "residual sd {sd}, sigma {sigma}");
+    let lag1 = |v: &[(f64, f64)]| {
+        let (sa, sb): (f64, f64) = v
+            .iter()
+            .fold((0.0, 0.0), |(a, b), p| (a + p.0 * p.0, b + p.0 * p.1));
+        sb / sa
+    };
+    let phi = lag1(&pairs);
+    assert!(
+        (phi - (1.0 - theta)).abs() < 0.03,
+        "x's lag-1 regression {phi}"
+    );
+    // The two copies draw their own noise.
+    let same = pairs.iter().zip(&other).filter(|(p, o)| p.1 == **o).count();
+    assert!(same < 300, "{same} of the copies' noise values agree");
+    // Bad settings are errors.
+    let mut bad = params.get().clone();
+    bad.exploration = Exploration::OrnsteinUhlenbeck { theta: 1.5, sigma };
+    assert!(bad.check().is_err());
+    bad.exploration = Exploration::OrnsteinUhlenbeck { theta, sigma: -0.1 };
+    assert!(bad.check().is_err());
 }

@@ -1,8 +1,18 @@
 //! `svpg-ddpg`: SVPG over DDPG particles against Independent DDPG particles
-//! (the SVPG-DDPG of the SVPG authors' companion code, jsikyoon's `svpg_ddpg`:
-//! 3 particles, alpha 1, Adam 1e-4, 400-300 networks), on
-//! MountainCarContinuous-v0, where exploration is hard and diversity in
+//! (the SVPG-DDPG of the SVPG authors' companion code, jsikyoon's `svpg_ddpg`),
+//! on MountainCarContinuous-v0, where exploration is hard and diversity in
 //! parameter space could help, and on rllab's cart-pole balancing.
+//!
+//! jsikyoon's settings, at the paper profile: 3 particles, alpha 1; each
+//! particle the DDPG of Lillicrap et al. 2016 (section 7) as Flood Sung's
+//! TensorFlow DDPG writes it: 400-300 ReLU networks, critic Adam 1e-3 with an
+//! L2 penalty of 1e-2, actor Adam 1e-4, Polyak targets at tau 0.001, batch 64,
+//! discount 0.99, 10,000 transitions before the first update,
+//! Ornstein-Uhlenbeck noise (theta 0.15, sigma 0.2) on the actor's action from
+//! the first step, and observations mapped onto `[-1, 1]` by the box bounds
+//! (their `filter_env`; stein-envs' `UnitBoxObservation`). Left out: the
+//! batch normalisation of their actor, and the action entering their critic
+//! at its second layer (here it enters with the state).
 //!
 //! jsikyoon ran MuJoCo's InvertedPendulum; the registry's pole task is
 //! rllab's cart-pole (`RllabCartpole-v0`): a pole on a cart pushed by a
@@ -20,7 +30,7 @@ use stein_sql::{DdpgParams, QParams, TargetUpdate};
 use stein_sweep::{GridExperiment, Metric, Outcome, Profile, Result, RunCtx, Table};
 
 use super::svpg_err;
-use crate::{Method, OffPolicyParams, OffPolicySvpg, Prior};
+use crate::{Exploration, Method, OffPolicyParams, OffPolicySvpg, Prior};
 
 /// The experiment (see the module docs).
 pub struct SvpgDdpg;
@@ -52,6 +62,13 @@ const TASKS: [Task; 2] = [
 
 const METHODS: [Method; 2] = [Method::Independent, Method::Svpg];
 
+/// jsikyoon's agents' noise, from their first step: Ornstein-Uhlenbeck with
+/// Lillicrap et al. 2016's theta 0.15 and sigma 0.2.
+const EXPLORATION: Exploration = Exploration::OrnsteinUhlenbeck {
+    theta: 0.15,
+    sigma: 0.2,
+};
+
 /// Everything a cell depends on besides its seed.
 #[derive(Debug, Clone, Serialize)]
 pub struct Config {
@@ -66,6 +83,11 @@ pub struct Config {
     ddpg_settings: String,
     #[serde(skip)]
     ddpg: DdpgParams,
+    /// The exploration noise (its `Debug` text).
+    exploration_settings: String,
+    #[serde(skip)]
+    exploration: Exploration,
+    unit_box_observations: bool,
 }
 
 /// What one cell keeps.
@@ -89,14 +111,23 @@ impl GridExperiment for SvpgDdpg {
         let ddpg = DdpgParams {
             q: QParams {
                 hidden: hidden.clone(),
-                // Lillicrap et al. 2016: critic 1e-3, actor 1e-4 (jsikyoon's 1e-4).
-                q_adam: stein_nn::AdamParams::with_lr(1e-3),
+                // Lillicrap et al. 2016, section 7 (jsikyoon's critic): Adam
+                // 1e-3 with an L2 penalty of 1e-2 on the critic's weights.
+                // Their loss is mean (y - Q)^2 + 0.01 sum w^2 / 2; ours is half
+                // that squared error, so the same balance is a weight decay of
+                // 0.005.
+                q_adam: stein_nn::AdamParams {
+                    weight_decay: 0.005,
+                    ..stein_nn::AdamParams::with_lr(1e-3)
+                },
                 replay_capacity: steps,
                 batch_size: 64,
                 discount: 0.99,
                 reward_scale: 1.0,
                 target_update: TargetUpdate::Polyak { tau: 0.001 },
-                learning_starts: 1000,
+                // jsikyoon's: 10,000 transitions before the first update; the
+                // quick profile's short run starts at 1000.
+                learning_starts: profile.pick(1000, 10_000),
                 train_every: 1,
                 gradient_steps: 1,
             },
@@ -117,6 +148,9 @@ impl GridExperiment for SvpgDdpg {
                     test_episodes: 3,
                     ddpg_settings: format!("{ddpg:?}"),
                     ddpg: ddpg.clone(),
+                    exploration_settings: format!("{EXPLORATION:?}"),
+                    exploration: EXPLORATION,
+                    unit_box_observations: true,
                 };
                 out.push((format!("{}_{}", task.key, method.name()), config));
             }
@@ -135,6 +169,8 @@ impl GridExperiment for SvpgDdpg {
             alpha: c.alpha,
             prior: Prior::Flat,
             ddpg: c.ddpg.clone(),
+            exploration: c.exploration,
+            unit_box_observations: c.unit_box_observations,
         }
         .check()
         .map_err(svpg_err)?;
