@@ -243,17 +243,29 @@ fn madd<T: Real, const FMA: bool>(a: T, b: T, c: T) -> T {
     }
 }
 
+/// The particles (not padding) among tile `t`'s `TILE`.
+fn real_in_tile(n: usize, t: usize) -> usize {
+    TILE.min(n.saturating_sub(t * TILE))
+}
+
 /// Squared distances of tile `(ti, tj)` into `block` (`TILE x TILE`), by direct
-/// differences (exact symmetry, no cancellation).
+/// differences (exact symmetry, no cancellation). The rows of padding are
+/// zeros: with few particles and many dimensions (SVPG's particles are whole
+/// networks) they were most of the work.
 #[inline(always)]
 fn distance_tile<T: Real, const FMA: bool>(
     xp: &[T],
     xt: &[T],
-    (np, d): (usize, usize),
+    (np, d, n): (usize, usize, usize),
     (ti, tj): (usize, usize),
     block: &mut [T],
 ) {
+    let rows = real_in_tile(n, ti);
     for (r, out) in block.chunks_exact_mut(TILE).enumerate() {
+        if r >= rows {
+            out.fill(T::zero());
+            continue;
+        }
         let xi = &xp[(ti * TILE + r) * d..][..d];
         let mut acc = [T::zero(); TILE];
         for (a, &xa) in xi.iter().enumerate() {
@@ -269,19 +281,23 @@ fn distance_tile<T: Real, const FMA: bool>(
 
 /// `out (TILE x cp) += A v` over columns `[c0, c1)` of `v` (`TILE x cp`), with
 /// `A = g` or (with `TRANS`) `g^T`, in accumulators of 4 rows by `CW` columns.
+/// Only the first `rows` rows of `out` (rounded up to 4) are computed, and only
+/// the first `ks` rows of `v` enter: the rest are padding, whose outputs are
+/// dropped and whose rows of `v` are zero (so leaving them out changes no sum).
 #[inline(always)]
 fn accumulate<T: Real, const CW: usize, const TRANS: bool, const FMA: bool>(
     g: &[T],
     v: &[T],
     (cp, c0, c1): (usize, usize, usize),
+    (rows, ks): (usize, usize),
     out: &mut [T],
 ) {
     let g: &[T; TILE2] = g.try_into().unwrap();
-    for r0 in (0..TILE).step_by(4) {
+    for r0 in (0..rows.div_ceil(4) * 4).step_by(4) {
         let mut c = c0;
         while c < c1 {
             let mut acc = [[T::zero(); CW]; 4];
-            for k in 0..TILE {
+            for k in 0..ks {
                 let b: &[T; CW] = v[k * cp + c..][..CW].try_into().unwrap();
                 for (q, acc) in acc.iter_mut().enumerate() {
                     let gv = if TRANS {
@@ -329,7 +345,7 @@ fn value_tile<T: Real, P: RadialProfile, const CW: usize, const FMA: bool>(
 ) {
     let (ti, tj) = job.tile;
     if !job.stored {
-        distance_tile::<T, FMA>(&cx.xp, &cx.xt, (cx.np, cx.d), job.tile, job.block);
+        distance_tile::<T, FMA>(&cx.xp, &cx.xt, (cx.np, cx.d, cx.n), job.tile, job.block);
     }
     let inv_h = job.inv_h;
     job.block.iter_mut().for_each(|u| *u *= inv_h);
@@ -340,11 +356,14 @@ fn value_tile<T: Real, P: RadialProfile, const CW: usize, const FMA: bool>(
     let out_rows = |t: usize| (t * TILE - job.row0) * cp..((t + 1) * TILE - job.row0) * cp;
     let split = if P::SLOPE_IS_VALUE { cp } else { cx.lay.split };
     let parts: [(&[T], usize, usize); 2] = [(&*job.block, 0, split), (&*job.slope, split, cp)];
+    let (real_i, real_j) = (real_in_tile(cx.n, ti), real_in_tile(cx.n, tj));
     for (g, c0, c1) in parts {
         if c0 < c1 {
-            accumulate::<T, CW, false, FMA>(g, vj, (cp, c0, c1), &mut job.out[out_rows(ti)]);
+            let out_i = &mut job.out[out_rows(ti)];
+            accumulate::<T, CW, false, FMA>(g, vj, (cp, c0, c1), (real_i, real_j), out_i);
             if tj > ti {
-                accumulate::<T, CW, true, FMA>(g, vi, (cp, c0, c1), &mut job.out[out_rows(tj)]);
+                let out_j = &mut job.out[out_rows(tj)];
+                accumulate::<T, CW, true, FMA>(g, vi, (cp, c0, c1), (real_j, real_i), out_j);
             }
         }
     }
@@ -408,7 +427,7 @@ fn distance_band_tile<T: Real, const FMA: bool>(
     (lo, hi): (T, T),
     (below, band): (&mut usize, &mut Vec<T>),
 ) {
-    distance_tile::<T, FMA>(xp, xt, (np, d), tile, block);
+    distance_tile::<T, FMA>(xp, xt, (np, d, n), tile, block);
     for range in upper_part(n, tile) {
         let row = &block[range];
         *below += row.iter().filter(|&&v| v < lo).count();
@@ -609,6 +628,22 @@ pub(super) fn self_sums_with<T: Real, P: RadialProfile>(
     want_gram: bool,
     isa: Isa,
 ) -> Result<SelfSums<T>> {
+    if x.len() / d <= TILE {
+        one_tile_sums(p, x, d, scores, want_gram, isa)
+    } else {
+        tiled_sums(p, x, d, scores, want_gram, isa)
+    }
+}
+
+/// [`self_sums_with`] tile by tile (any `n`; used for `n > TILE`).
+fn tiled_sums<T: Real, P: RadialProfile>(
+    p: &P,
+    x: &[T],
+    d: usize,
+    scores: Option<&[T]>,
+    want_gram: bool,
+    isa: Isa,
+) -> Result<SelfSums<T>> {
     let n = x.len() / d;
     let nt = n.div_ceil(TILE).max(1);
     let np = nt * TILE;
@@ -684,26 +719,7 @@ pub(super) fn self_sums_with<T: Real, P: RadialProfile>(
             .zip(part)
             .for_each(|(a, &b)| *a += b);
     }
-    // K [S | 1 | X | 1] (or K [S | X | 1]) read off into the sums.
-    let two_over_h = T::from_f64(2.0 / h);
-    let mut ks = Vec::with_capacity(n * ds);
-    let mut repulsion = Vec::with_capacity(n * d);
-    let mut total = 0.0f64;
-    for (i, xi) in x.chunks_exact(d).enumerate() {
-        let o = &out[i * cp..(i + 1) * cp];
-        ks.extend_from_slice(&o[..ds]);
-        let wsum = o[lay.w_one];
-        for (a, &xa) in xi.iter().enumerate() {
-            repulsion.push(two_over_h * (xa * wsum - o[lay.x0 + a]));
-        }
-        total += o[lay.k_one].to_f64();
-    }
-    let f0 = p.value_and_slope(T::zero()).0.to_f64();
-    let mean_value = if n > 1 {
-        (total - n as f64 * f0) / (n * (n - 1)) as f64
-    } else {
-        total / n as f64
-    };
+    let (ks, repulsion, mean_value) = read_off(p, x, d, ds, lay, &out, h);
     let gram = want_gram.then(|| {
         let mut gram = vec![T::zero(); n * n];
         let fill = |(i, row): (usize, &mut [T])| {
@@ -730,6 +746,186 @@ pub(super) fn self_sums_with<T: Real, P: RadialProfile>(
         gram
     });
     T::put_scratch(tiles);
+    Ok(SelfSums {
+        ks,
+        repulsion,
+        mean_value,
+        h,
+        gram,
+    })
+}
+
+/// `K [S | 1 | X | 1]` (or `K [S | X | 1]`), rows of `cp` per particle in
+/// `out`, read off into `(K S, the repulsive term, the mean off-diagonal
+/// kernel value)`.
+fn read_off<T: Real, P: RadialProfile>(
+    p: &P,
+    x: &[T],
+    d: usize,
+    ds: usize,
+    lay: Layout,
+    out: &[T],
+    h: f64,
+) -> (Vec<T>, Vec<T>, f64) {
+    let n = x.len() / d;
+    let cp = lay.cp;
+    let two_over_h = T::from_f64(2.0 / h);
+    let mut ks = Vec::with_capacity(n * ds);
+    let mut repulsion = Vec::with_capacity(n * d);
+    let mut total = 0.0f64;
+    for (i, xi) in x.chunks_exact(d).enumerate() {
+        let o = &out[i * cp..(i + 1) * cp];
+        ks.extend_from_slice(&o[..ds]);
+        let wsum = o[lay.w_one];
+        for (a, &xa) in xi.iter().enumerate() {
+            repulsion.push(two_over_h * (xa * wsum - o[lay.x0 + a]));
+        }
+        total += o[lay.k_one].to_f64();
+    }
+    let f0 = p.value_and_slope(T::zero()).0.to_f64();
+    let mean_value = if n > 1 {
+        (total - n as f64 * f0) / (n * (n - 1)) as f64
+    } else {
+        total / n as f64
+    };
+    (ks, repulsion, mean_value)
+}
+
+/// [`self_sums_with`] when every particle fits in one tile (`n <= TILE`):
+/// the tiled pass's own arithmetic, each distance summed over the dimensions
+/// in turn and each output over the particles in turn (fused when the
+/// instruction set has FMA), so the results are the same to the bit, without
+/// the tiled pass's copies of the particles padded to a whole tile and
+/// transposed. With a few particles of many dimensions (SVPG's particles are
+/// whole networks: 3 of 122,000 parameters in SVPG over DDPG) those copies
+/// and the padding's arithmetic cost a hundred times the sums.
+fn one_tile_sums<T: Real, P: RadialProfile>(
+    p: &P,
+    x: &[T],
+    d: usize,
+    scores: Option<&[T]>,
+    want_gram: bool,
+    isa: Isa,
+) -> Result<SelfSums<T>> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx512f,avx2,fma")]
+        fn avx512<T: Real, P: RadialProfile>(
+            p: &P,
+            x: &[T],
+            d: usize,
+            scores: Option<&[T]>,
+            want_gram: bool,
+        ) -> Result<SelfSums<T>> {
+            one_tile_body::<T, P, true>(p, x, d, scores, want_gram)
+        }
+        #[target_feature(enable = "avx2,fma")]
+        fn avx2<T: Real, P: RadialProfile>(
+            p: &P,
+            x: &[T],
+            d: usize,
+            scores: Option<&[T]>,
+            want_gram: bool,
+        ) -> Result<SelfSums<T>> {
+            one_tile_body::<T, P, true>(p, x, d, scores, want_gram)
+        }
+        match isa {
+            // SAFETY: `Isa::detect` found these features on this CPU.
+            Isa::Avx512 => return unsafe { avx512(p, x, d, scores, want_gram) },
+            // SAFETY: as above.
+            Isa::Avx2 => return unsafe { avx2(p, x, d, scores, want_gram) },
+            Isa::Portable => {}
+        }
+    }
+    one_tile_body::<T, P, false>(p, x, d, scores, want_gram)
+}
+
+#[inline(always)]
+fn one_tile_body<T: Real, P: RadialProfile, const FMA: bool>(
+    p: &P,
+    x: &[T],
+    d: usize,
+    scores: Option<&[T]>,
+    want_gram: bool,
+) -> Result<SelfSums<T>> {
+    let n = x.len() / d;
+    let ds = if scores.is_some() { d } else { 0 };
+    let (lay, _) = Layout::new(ds, d, P::SLOPE_IS_VALUE);
+    let cp = lay.cp;
+    let row = |i: usize| &x[i * d..(i + 1) * d];
+    // The tile of squared distances, as `distance_tile` fills it (rows and
+    // columns of padding are zeros here; nothing reads them).
+    let mut block = vec![T::zero(); TILE2];
+    for i in 0..n {
+        for j in 0..n {
+            let mut acc = T::zero();
+            for (&xa, &xb) in row(i).iter().zip(row(j)) {
+                let t = xa - xb;
+                acc = madd::<T, FMA>(t, t, acc);
+            }
+            block[i * TILE + j] = acc;
+        }
+    }
+    let h = p.bandwidth().with_upper_ranks(n, |ranks| {
+        let mut upper: Vec<f64> = (0..n)
+            .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+            .map(|(i, j)| block[i * TILE + j].to_f64())
+            .collect();
+        ranks
+            .iter()
+            .map(|&k| *upper.select_nth_unstable_by(k, f64::total_cmp).1)
+            .collect()
+    })?;
+    let inv_h = T::from_f64(1.0 / h);
+    block.iter_mut().for_each(|u| *u *= inv_h);
+    let mut slope = if P::SLOPE_IS_VALUE {
+        Vec::new()
+    } else {
+        vec![T::zero(); TILE2]
+    };
+    p.fill_row(&mut block, &mut slope);
+    // Each particle's row of V = [S | X | 1] (or its split layout).
+    let mut v = vec![T::zero(); n * cp];
+    for (i, xi) in x.chunks_exact(d).enumerate() {
+        let vi = &mut v[i * cp..(i + 1) * cp];
+        vi[lay.x0..lay.x0 + d].copy_from_slice(xi);
+        if let Some(s) = scores {
+            vi[..ds].copy_from_slice(&s[i * d..(i + 1) * d]);
+        }
+        vi[lay.k_one] = T::one();
+        vi[lay.w_one] = T::one();
+    }
+    // out = G V over columns [0, split) and W V over [split, cp), summed over
+    // the particles in turn as `accumulate` does.
+    let split = if P::SLOPE_IS_VALUE { cp } else { lay.split };
+    let mut out = vec![T::zero(); n * cp];
+    for i in 0..n {
+        let oi = &mut out[i * cp..(i + 1) * cp];
+        for k in 0..n {
+            let vk = &v[k * cp..(k + 1) * cp];
+            let g = block[i * TILE + k];
+            for (o, &b) in oi[..split].iter_mut().zip(&vk[..split]) {
+                *o = madd::<T, FMA>(g, b, *o);
+            }
+            if split < cp {
+                let w = slope[i * TILE + k];
+                for (o, &b) in oi[split..].iter_mut().zip(&vk[split..]) {
+                    *o = madd::<T, FMA>(w, b, *o);
+                }
+            }
+        }
+        // The tiled pass adds each accumulator into a zeroed chunk row, and
+        // that into the zeroed total.
+        oi.iter_mut()
+            .for_each(|o| *o = T::zero() + (T::zero() + *o));
+    }
+    let (ks, repulsion, mean_value) = read_off(p, x, d, ds, lay, &out, h);
+    let gram = want_gram.then(|| {
+        (0..n)
+            .flat_map(|i| (0..n).map(move |j| (i, j)))
+            .map(|(i, j)| block[i * TILE + j])
+            .collect()
+    });
     Ok(SelfSums {
         ks,
         repulsion,
@@ -824,13 +1020,76 @@ mod tests {
         use crate::Bandwidth;
         let imq = Imq::new(1.3, -0.6, Bandwidth::median()).unwrap();
         let fixed = Imq::new(0.8, -0.5, Bandwidth::Fixed(1.7)).unwrap();
-        for (n, d) in [(1, 1), (2, 3), (70, 1), (150, 3), (65, 12), (40, 40)] {
+        for (n, d) in [
+            (1, 1),
+            (2, 3),
+            (3, 1000),
+            (70, 1),
+            (150, 3),
+            (65, 12),
+            (40, 40),
+        ] {
             if n >= 2 {
                 check(&Rbf::default(), n, d);
                 check(&imq, n, d);
             }
             check(&Rbf::new(Bandwidth::Fixed(2.5)).unwrap(), n, d);
             check(&fixed, n, d);
+        }
+    }
+
+    /// The one-tile path gives the tiled pass's results to the bit, so that
+    /// runs stored before it existed reproduce.
+    #[test]
+    fn one_tile_path_equals_the_tiled_pass_bit_for_bit() {
+        use crate::Bandwidth;
+        let imq = Imq::new(1.3, -0.6, Bandwidth::median()).unwrap();
+        for (n, d) in [(2, 3), (3, 1000), (16, 40), (64, 7), (33, 130)] {
+            for f32_path in [false, true] {
+                let x = points(n, d, (n * 7 + d) as u64);
+                let s = points(n, d, (n * 3 + d + 1) as u64);
+                for isa in Isa::available() {
+                    for scores in [None, Some(&s[..])] {
+                        let same = |a: &SelfSums<f64>, b: &SelfSums<f64>| {
+                            let bits =
+                                |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                            assert_eq!(a.h.to_bits(), b.h.to_bits(), "{n} {d} {isa:?}");
+                            assert_eq!(bits(&a.repulsion), bits(&b.repulsion), "{n} {d} {isa:?}");
+                            assert_eq!(bits(&a.ks), bits(&b.ks), "{n} {d} {isa:?}");
+                            assert_eq!(a.mean_value.to_bits(), b.mean_value.to_bits());
+                            assert_eq!(a.gram.as_deref().map(bits), b.gram.as_deref().map(bits));
+                        };
+                        if f32_path {
+                            let (x32, s32): (Vec<f32>, Vec<f32>) = (
+                                x.iter().map(|v| *v as f32).collect(),
+                                s.iter().map(|v| *v as f32).collect(),
+                            );
+                            let sc = scores.map(|_| &s32[..]);
+                            let a = one_tile_sums(&Rbf::default(), &x32, d, sc, true, isa).unwrap();
+                            let b = tiled_sums(&Rbf::default(), &x32, d, sc, true, isa).unwrap();
+                            let up = |v: &SelfSums<f32>| SelfSums {
+                                ks: v.ks.iter().map(|x| *x as f64).collect(),
+                                repulsion: v.repulsion.iter().map(|x| *x as f64).collect(),
+                                mean_value: v.mean_value,
+                                h: v.h,
+                                gram: v
+                                    .gram
+                                    .as_ref()
+                                    .map(|g| g.iter().map(|x| *x as f64).collect()),
+                            };
+                            same(&up(&a), &up(&b));
+                        } else {
+                            let a =
+                                one_tile_sums(&Rbf::default(), &x, d, scores, true, isa).unwrap();
+                            let b = tiled_sums(&Rbf::default(), &x, d, scores, true, isa).unwrap();
+                            same(&a, &b);
+                            let a = one_tile_sums(&imq, &x, d, scores, true, isa).unwrap();
+                            let b = tiled_sums(&imq, &x, d, scores, true, isa).unwrap();
+                            same(&a, &b);
+                        }
+                    }
+                }
+            }
         }
     }
 

@@ -93,10 +93,18 @@ pub struct Config {
 /// What one cell keeps.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Cell {
-    /// The first env step at which a particle's training episode reached the goal.
-    first_goal_step: Option<usize>,
+    /// The env step (per particle) at which each training episode that reached
+    /// the goal ended, every particle's together, in order.
+    goal_steps: Vec<usize>,
     /// Every particle's deterministic test return after training.
     tests: Vec<f64>,
+}
+
+impl Cell {
+    /// The first step at which a particle's training episode reached the goal.
+    fn first_goal(&self) -> Option<usize> {
+        self.goal_steps.first().copied()
+    }
 }
 
 impl GridExperiment for SvpgDdpg {
@@ -178,17 +186,15 @@ impl GridExperiment for SvpgDdpg {
         for _ in 0..c.steps {
             run.step().map_err(svpg_err)?;
         }
-        let first_goal_step = run
+        let mut goal_steps: Vec<usize> = run
             .episodes()
             .iter()
             .flat_map(|e| e.iter().filter(|(_, r)| *r >= c.task.goal).map(|(s, _)| *s))
-            .min();
+            .collect();
+        goal_steps.sort_unstable();
         let eval_seed = stein_envs::evaluation_seed(seed, stein_envs::OWN_STARTS_STRIDE);
         let tests = run.evaluate(c.test_episodes, eval_seed).map_err(svpg_err)?;
-        Ok(Cell {
-            first_goal_step,
-            tests,
-        })
+        Ok(Cell { goal_steps, tests })
     }
 
     fn report(
@@ -198,21 +204,32 @@ impl GridExperiment for SvpgDdpg {
         cells: &[Vec<Cell>],
     ) -> Result<Outcome> {
         let mut out = Outcome {
-            table: Table::new(&["config", "seed", "first_goal_step", "best_test"]),
+            table: Table::new(&[
+                "config",
+                "seed",
+                "first_goal_step",
+                "goal_episodes_after_learning_starts",
+                "best_test",
+            ]),
             ..Default::default()
         };
         let best = |c: &Cell| c.tests.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         for (k, ((label, config), runs)) in configs.iter().zip(cells).enumerate() {
             let mut firsts = Vec::new();
+            let starts = config.ddpg.q.learning_starts;
+            let mut learned_goals = Vec::new();
             for (seed, c) in ctx.seeds.iter().zip(runs) {
-                let first = c.first_goal_step.map_or(f64::NAN, |s| s as f64);
-                out.table.push(vec![k as f64, seed as f64, first, best(c)]);
+                let first = c.first_goal().map_or(f64::NAN, |s| s as f64);
+                let after = c.goal_steps.iter().filter(|s| **s > starts).count();
+                learned_goals.push(after as f64);
+                out.table
+                    .push(vec![k as f64, seed as f64, first, after as f64, best(c)]);
                 firsts.push(
-                    c.first_goal_step
+                    c.first_goal()
                         .map_or("never".to_string(), |s| s.to_string()),
                 );
             }
-            let reached = runs.iter().filter(|c| c.first_goal_step.is_some()).count();
+            let reached = runs.iter().filter(|c| c.first_goal().is_some()).count();
             out.metrics.push(Metric::new(
                 &format!("{label}_goal_share"),
                 reached as f64 / runs.len().max(1) as f64,
@@ -221,15 +238,39 @@ impl GridExperiment for SvpgDdpg {
                     config.task.goal, config.steps
                 ),
             ));
+            out.metrics.push(Metric::over_seeds(
+                &format!("{label}_goal_episodes_learning"),
+                &learned_goals,
+                &format!(
+                    "training episodes (all particles) that reached the goal after learning started (step {starts}), mean over seeds"
+                ),
+            ));
             let tests: Vec<f64> = runs.iter().map(best).collect();
+            let solved = tests.iter().filter(|t| **t >= config.task.goal).count();
+            out.metrics.push(Metric::new(
+                &format!("{label}_solved_share"),
+                solved as f64 / runs.len().max(1) as f64,
+                &format!(
+                    "share of seeds whose best particle's deterministic test return (mean of {} episodes after training) is at least {}",
+                    config.test_episodes, config.task.goal
+                ),
+            ));
             out.metrics.push(Metric::over_seeds(
                 &format!("{label}_best_test"),
                 &tests,
                 "the best particle's deterministic test return after training, mean over seeds",
             ));
+            let per_seed: Vec<String> = ctx
+                .seeds
+                .iter()
+                .zip(&tests)
+                .map(|(s, t)| format!("{s}: {t:.1}"))
+                .collect();
             out.notes.push(format!(
-                "{label}: first step at which a particle reached the goal, per seed: {}.",
-                firsts.join(", ")
+                "{label}: first step at which a particle's training episode reached the goal, per seed: {}; \
+                 the best particle's test return per seed: {}.",
+                firsts.join(", "),
+                per_seed.join(", ")
             ));
         }
         if let Some((_, c)) = configs.first() {
@@ -237,6 +278,8 @@ impl GridExperiment for SvpgDdpg {
             out.config("alpha", c.alpha);
             out.config("hidden", serde_json::json!(c.hidden));
             out.config("env_steps_per_particle", c.steps);
+            out.config("learning_starts", c.ddpg.q.learning_starts);
+            out.config("exploration", c.exploration_settings.clone());
         }
         out.config(
             "configs",
@@ -244,8 +287,10 @@ impl GridExperiment for SvpgDdpg {
         );
         out.notes.push(
             "Both methods take the same env steps per particle and the same updates; SVPG's kernel is the RBF on \
-             the actors' flat parameters with the median bandwidth. No threshold: the experiment measures what the \
-             repulsion does to exploration."
+             the actors' flat parameters with the median bandwidth. Up to learning_starts the particles act with \
+             their untrained actors and the noise, identically under both methods (same seed, same draws): a goal \
+             reached there is the noise's, so goal_episodes_learning counts only the episodes after it. No \
+             threshold: the experiment measures what the repulsion does to exploration."
                 .into(),
         );
         Ok(out)
