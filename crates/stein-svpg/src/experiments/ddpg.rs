@@ -115,7 +115,13 @@ impl GridExperiment for SvpgDdpg {
         // jsikyoon's networks at the paper profile; smaller ones and a
         // shorter run keep the quick profile a smoke test of the setup.
         let hidden = profile.pick(vec![64, 64], vec![400, 300]);
-        let steps = profile.pick(5_000, 100_000);
+        // jsikyoon's run has no fixed length (up to 10,000 episodes, ending
+        // when a test passes 950). Ours: 20,000 steps per particle, 10,000
+        // before learning and 10,000 updates each, which puts the 20 seeds of
+        // both tasks and methods at about 4.5 hours of one core (a round of
+        // the 3 particles at 400-300, env steps included, took 26 ms under
+        // SVPG and 14 ms under Independent on this project's machine).
+        let steps = profile.pick(5_000, 20_000);
         let ddpg = DdpgParams {
             q: QParams {
                 hidden: hidden.clone(),
