@@ -719,6 +719,18 @@ struct Sb3Curve {
     eval_return: Vec<f64>,
 }
 
+impl Sb3Run {
+    /// The curve as `(step, return)` pairs.
+    fn series(&self) -> Vec<(usize, f64)> {
+        let c = &self.curve;
+        c.global_step
+            .iter()
+            .copied()
+            .zip(c.eval_return.iter().copied())
+            .collect()
+    }
+}
+
 /// The step where the reference's runs end (rl-zoo's budget).
 const SB3_STEPS: usize = 20_000;
 
@@ -819,16 +831,7 @@ fn pendulum(ctx: &RunCtx) -> Result<Outcome> {
     let sb3_at_end: Vec<(u64, f64)> = sb3
         .runs
         .iter()
-        .map(|r| {
-            let series: Vec<(usize, f64)> = r
-                .curve
-                .global_step
-                .iter()
-                .copied()
-                .zip(r.curve.eval_return.iter().copied())
-                .collect();
-            (r.seed, at_steps(&series, &[SB3_STEPS])[0])
-        })
+        .map(|r| (r.seed, at_steps(&r.series(), &[SB3_STEPS])[0]))
         .collect();
     let sb3_values: Vec<f64> = sb3_at_end.iter().map(|(_, v)| *v).collect();
     let sb3_low = sb3_values.iter().copied().fold(f64::INFINITY, f64::min);
@@ -888,20 +891,7 @@ fn pendulum(ctx: &RunCtx) -> Result<Outcome> {
             Curve::over_seeds(r.label(), &xf, &runs)
         })
         .collect();
-    let sb3_runs: Vec<Vec<f64>> = sb3
-        .runs
-        .iter()
-        .map(|r| {
-            let series: Vec<(usize, f64)> = r
-                .curve
-                .global_step
-                .iter()
-                .copied()
-                .zip(r.curve.eval_return.iter().copied())
-                .collect();
-            at_steps(&series, &x)
-        })
-        .collect();
+    let sb3_runs: Vec<Vec<f64>> = sb3.runs.iter().map(|r| at_steps(&r.series(), &x)).collect();
     curves.push(Curve::over_seeds("SB3 SAC", &xf, &sb3_runs));
     let file = "pendulum.png";
     let text = curve_panels(
