@@ -167,6 +167,15 @@ impl Recipe {
         }
     }
 
+    /// How it acts in evaluation rollouts, as the reports say it.
+    fn evaluation(&self) -> &'static str {
+        match self {
+            Recipe::Sql(_) => "stochastic sampler",
+            Recipe::Ddpg(_) | Recipe::Sac(_, SacEvaluation::Mean) => "deterministic actor",
+            Recipe::Sac(_, SacEvaluation::Sampled) => "sampled policy",
+        }
+    }
+
     /// The settings as they enter a cell's config: the params have no serde
     /// form, so their `Debug` text.
     fn settings(&self) -> String {
@@ -426,10 +435,7 @@ fn multigoal(ctx: &RunCtx) -> Result<Outcome> {
             &of(&|c| c.goals_reached as f64),
             &format!(
                 "{who}: distinct goals reached by {EVAL_ROLLOUTS} evaluation rollouts from the origin ({}), mean over seeds",
-                match recipe {
-                    Recipe::Ddpg(_) => "deterministic actor",
-                    _ => "sampled policy",
-                }
+                recipe.evaluation()
             ),
         );
         out.metrics.push(match recipe {
@@ -812,10 +818,7 @@ fn pendulum(ctx: &RunCtx) -> Result<Outcome> {
             &format!(
                 "{}: mean return of the {episodes} evaluation episodes ({}) after {steps} env steps, mean over seeds",
                 recipe.label(),
-                match recipe {
-                    Recipe::Sql(_) => "stochastic sampler",
-                    _ => "deterministic actor",
-                }
+                recipe.evaluation()
             ),
         );
         out.metrics.push(match recipe {
@@ -1012,10 +1015,7 @@ fn swimmer(ctx: &RunCtx) -> Result<Outcome> {
             &progress,
             &format!(
                 "{who}: torso displacement along x per 1000-step evaluation episode ({}), mean over seeds",
-                match recipe {
-                    Recipe::Sql(_) => "stochastic sampler",
-                    _ => "deterministic actor",
-                }
+                recipe.evaluation()
             ),
         ));
         let share = Metric::new(

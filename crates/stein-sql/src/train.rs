@@ -380,7 +380,6 @@ struct LoopState {
     global_step: usize,
     episode: u64,
     updates: u64,
-    evals_done: usize,
     rng_seed: Vec<u8>,
     rng_stream: u64,
     rng_word_pos: String,
@@ -494,7 +493,6 @@ pub fn train_observed<L: Learner + ?Sized>(
         global_step: 0,
         episode: 0,
         updates: 0,
-        evals_done: 0,
         rng_seed: Vec::new(),
         rng_stream: 0,
         rng_word_pos: String::new(),
@@ -616,7 +614,6 @@ pub fn train_observed<L: Learner + ?Sized>(
                 global_step: st.global_step,
                 mean_return: mean,
             });
-            st.evals_done += 1;
             if let Some(c) = &mut csv {
                 c.rows(&[(st.global_step, "eval/mean_return", mean)], "")?;
             }
@@ -700,7 +697,6 @@ mod tests {
             global_step: 10,
             episode: 2,
             updates: 5,
-            evals_done: 1,
             rng_seed: vec![1, 2],
             rng_stream: 0,
             rng_word_pos: "7".into(),

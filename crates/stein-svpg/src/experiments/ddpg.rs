@@ -80,14 +80,20 @@ pub struct Config {
     steps: usize,
     test_episodes: usize,
     /// The particles' DDPG settings (no serde form: their `Debug` text).
-    ddpg_settings: String,
-    #[serde(skip)]
+    #[serde(rename = "ddpg_settings", serialize_with = "debug_text")]
     ddpg: DdpgParams,
     /// The exploration noise (its `Debug` text).
-    exploration_settings: String,
-    #[serde(skip)]
+    #[serde(rename = "exploration_settings", serialize_with = "debug_text")]
     exploration: Exploration,
     unit_box_observations: bool,
+}
+
+/// A setting without a serde form, serialised as its `Debug` text.
+fn debug_text<T: std::fmt::Debug, S: serde::Serializer>(
+    value: &T,
+    s: S,
+) -> std::result::Result<S::Ok, S::Error> {
+    s.serialize_str(&format!("{value:?}"))
 }
 
 /// What one cell keeps.
@@ -160,9 +166,7 @@ impl GridExperiment for SvpgDdpg {
                     hidden: hidden.clone(),
                     steps,
                     test_episodes: 3,
-                    ddpg_settings: format!("{ddpg:?}"),
                     ddpg: ddpg.clone(),
-                    exploration_settings: format!("{EXPLORATION:?}"),
                     exploration: EXPLORATION,
                     unit_box_observations: true,
                 };
@@ -285,7 +289,7 @@ impl GridExperiment for SvpgDdpg {
             out.config("hidden", serde_json::json!(c.hidden));
             out.config("env_steps_per_particle", c.steps);
             out.config("learning_starts", c.ddpg.q.learning_starts);
-            out.config("exploration", c.exploration_settings.clone());
+            out.config("exploration", format!("{:?}", c.exploration));
         }
         out.config(
             "configs",
